@@ -1,0 +1,1 @@
+"""shoal.agents: the vehicle process, a thin Zenoh adapter around shoal.vehicle."""

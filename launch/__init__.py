@@ -1,0 +1,1 @@
+"""shoal.launch: the CLI, scenario loading, process spawning, sweeps and reports."""

@@ -1,0 +1,52 @@
+"""The ``shoal`` command: one subcommand per module.
+
+Each subcommand module exposes ``add_arguments(parser)`` and ``main(args) -> int``;
+argparse lives only here and in those functions, the work in plain functions
+(zenoh-python example convention: ``main(conf, ...)`` around ``with zenoh.open(conf)``).
+Modules are imported lazily so ``shoal plan`` never loads zenoh or pymunk.
+"""
+
+import argparse
+import importlib
+import sys
+
+SUBCOMMANDS = {
+    "plan": ("shoal.launch.plan", "assign slots from initial positions (no swarm needed)"),
+    "run": ("shoal.launch.run", "launch a swarm: router, world, one process per vehicle"),
+    "report": ("shoal.launch.report", "re-render pictures and tables from a run directory"),
+    "router": ("shoal.world.router", "the zenoh router process (access control, no logic)"),
+    "world": ("shoal.world.process", "the world process (physics, sensors, channel)"),
+    "agent": ("shoal.agents.process", "one vehicle process"),
+}
+
+
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="shoal", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for name, (modname, help_) in SUBCOMMANDS.items():
+        p = sub.add_parser(name, help=help_, description=help_)
+        if only is None or only == name:
+            try:
+                mod = importlib.import_module(modname)
+            except ModuleNotFoundError as e:
+                if e.name != modname:
+                    raise
+                continue
+            mod.add_arguments(p)
+            p.set_defaults(_module=mod)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    first = next((a for a in argv if not a.startswith("-")), None)
+    parser = build_parser(first if first in SUBCOMMANDS else None)
+    args = parser.parse_args(argv)
+    mod = getattr(args, "_module", None)
+    if mod is None:
+        parser.error(f"'{args.command}' is not available in this build")
+    return int(mod.main(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

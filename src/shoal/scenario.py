@@ -1,0 +1,321 @@
+"""Scenario schema (DESIGN.md "Scenario files"): strict, validated, with defaults.
+
+A scenario is TOML text turned into immutable structs.  Unknown keys, wrong types and
+impossible values raise :class:`ScenarioError` whose message names the key, e.g.
+``scenario key 'pattern.d_e': Expected `float` > 0.0``.  ``--set section.key=value``
+overrides are applied to the raw table before validation, so they are checked the same
+way.  Reading files is the caller's job (``shoal.launch.scenarios``); this module is pure.
+"""
+
+import math
+import re
+import tomllib
+from typing import Annotated, Any, Literal
+
+import msgspec
+
+Pos = Annotated[float, msgspec.Meta(gt=0.0, le=1e9)]
+NonNeg = Annotated[float, msgspec.Meta(ge=0.0, le=1e9)]
+Prob = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
+Coord = Annotated[float, msgspec.Meta(ge=-1e6, le=1e6)]
+Angle = Annotated[float, msgspec.Meta(ge=-720.0, le=720.0)]
+XY = tuple[Coord, Coord]
+
+CONTROLLERS = ("hybrid", "consensus")
+ASSIGNMENTS = ("tolc", "tolc-uncross", "hungarian", "capt", "bottleneck")
+FAULT_KINDS = (
+    "kill", "restart", "pause", "partition", "loss", "delay", "duplicate", "reorder",
+    "swizzle", "blackout", "misread", "compass-bias", "world-restart",
+)
+
+
+class ScenarioError(ValueError):
+    """A bad scenario; ``key`` is the dotted key at fault (may be empty for the root)."""
+
+    def __init__(self, key: str, problem: str):
+        self.key, self.problem = key, problem
+        super().__init__(f"scenario key '{key}': {problem}" if key else f"scenario: {problem}")
+
+
+class _S(msgspec.Struct, frozen=True, forbid_unknown_fields=True):
+    pass
+
+
+class Spawn(_S):
+    area: tuple[XY, XY]
+    min_separation: NonNeg = 1.5
+    max_tries: Annotated[int, msgspec.Meta(ge=1, le=1_000_000)] = 2000
+
+    def __post_init__(self):
+        (x0, y0), (x1, y1) = self.area
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError("area must be [[xmin, ymin], [xmax, ymax]] with max > min")
+
+
+class Swarm(_S):
+    count: Annotated[int, msgspec.Meta(ge=1, le=100_000)]
+    positions: tuple[tuple[Coord, Coord, Angle], ...] | None = None
+    spawn: Spawn | None = None
+
+    def __post_init__(self):
+        if self.positions is None and self.spawn is None:
+            raise ValueError("give either positions or spawn")
+        if self.positions is not None and self.spawn is not None:
+            raise ValueError("give positions or spawn, not both")
+        if self.positions is not None and len(self.positions) != self.count:
+            raise ValueError(f"positions has {len(self.positions)} entries, count is {self.count}")
+
+
+class Pattern(_S):
+    kind: Literal["pyramid"] = "pyramid"
+    d_e: Pos = 3.5
+    phi_e_deg: Annotated[float, msgspec.Meta(gt=0.0, lt=90.0)] = 30.0
+
+
+class Strategy(_S):
+    controller: Literal["hybrid", "consensus"] = "hybrid"
+    assignment: Literal["tolc", "tolc-uncross", "hungarian", "capt", "bottleneck"] = "tolc"
+    #: ADWCC stopping threshold as a fraction of d_e (Alg. 2 eps_tr)
+    eps_tr_frac: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 0.05
+    #: "paper": stop when the damped step |e_i| < eps_tr; "bounded": stop when the
+    #: undamped mean neighbour error is below eps_tr as well (docs/adwcc.md)
+    stop_rule: Literal["paper", "bounded"] = "bounded"
+    q: Annotated[float, msgspec.Meta(ge=1.0, le=1e6)] = 1.0
+    c: Annotated[float, msgspec.Meta(ge=1.0, le=1e6)] = 1.0
+    #: an obstacle closer than this along the path means "hampered" (m)
+    clearance_m: NonNeg = 1.0
+    max_loops: Annotated[int, msgspec.Meta(ge=1, le=100_000)] = 200
+    #: a peer silent for this long is declared lost (s of sim time)
+    heartbeat_s: Pos = 10.0
+    lost_after_s: Pos = 60.0
+
+
+class Run(_S):
+    rtf: Pos = 20.0
+    max_sim_s: Pos = 1800.0
+
+
+class World(_S):
+    dt: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 0.05
+    arena: tuple[XY, XY] = ((-100.0, -100.0), (100.0, 100.0))
+    current: XY = (0.0, 0.0)
+    truth_hz: Annotated[float, msgspec.Meta(ge=2.0, le=1000.0)] = 5.0
+    sense_hz: Annotated[float, msgspec.Meta(gt=0.0, le=1000.0)] = 5.0
+
+    def __post_init__(self):
+        (x0, y0), (x1, y1) = self.arena
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError("arena must be [[xmin, ymin], [xmax, ymax]] with max > min")
+
+
+class Vehicle(_S):
+    """CISCREA-like hull (docs/parameters.md)."""
+
+    length_m: Pos = 0.55
+    width_m: Pos = 0.45
+    mass_kg: Pos = 15.0
+    max_speed: Pos = 0.5
+    yaw_rate_deg_s: Pos = 30.0
+    drag_linear: NonNeg = 5.0
+    drag_quadratic: NonNeg = 20.0
+    blocked_after_s: Pos = 3.0
+
+
+class Camera(_S):
+    mode: Literal["geometric", "rendered"] = "geometric"
+    hfov_deg: Annotated[float, msgspec.Meta(gt=0.0, lt=180.0)] = 60.0
+    range_m: Pos = 7.0
+    min_range_m: NonNeg = 0.2
+    #: detection probability is 1 up to this fraction of range_m, then falls linearly
+    #: to p_at_range at range_m
+    falloff_start: Prob = 0.6
+    p_at_range: Prob = 0.5
+    dropout: Prob = 0.1
+    frame_interval_s: NonNeg = 0.2
+    latency_s: NonNeg = 0.1
+    width_px: Annotated[int, msgspec.Meta(ge=16, le=8192)] = 640
+    height_px: Annotated[int, msgspec.Meta(ge=16, le=8192)] = 480
+    misread_p: Prob = 0.0
+    obstacle_rays: Annotated[int, msgspec.Meta(ge=1, le=1024)] = 31
+
+
+class Channel(_S):
+    bitrate_bps: Pos = 500.0
+    max_packet_bytes: Annotated[int, msgspec.Meta(ge=8, le=4096)] = 64
+    sound_speed_mps: Pos = 1500.0
+    loss: Prob = 0.2
+    #: extra loss probability per 100 m of range
+    loss_per_100m: Prob = 0.0
+    range_m: Pos = 100.0
+    duplicate_p: Prob = 0.0
+    reorder_p: Prob = 0.0
+    reorder_delay_s: NonNeg = 2.0
+    queue_limit: Annotated[int, msgspec.Meta(ge=1, le=100_000)] = 64
+
+
+class Noise(_S):
+    compass_deg: NonNeg = 2.0
+    compass_bias_deg: Angle = 0.0
+    #: "paper": delta_img uniform within +-img_frac of d_e (range) and phi_e (bearing);
+    #: "pixel": pinhole pixel noise turned into range and bearing
+    image: Literal["paper", "pixel"] = "paper"
+    img_frac: Annotated[float, msgspec.Meta(ge=0.0, le=0.5)] = 0.1
+    pixel_px: NonNeg = 1.0
+    #: "paper": delta_move uniform within +-move_frac of the commanded distance;
+    #: "physical": speed-scale error and heading bias per hull
+    move: Literal["paper", "physical"] = "paper"
+    move_frac: Annotated[float, msgspec.Meta(ge=0.0, le=0.5)] = 0.1
+    speed_scale_sd: Annotated[float, msgspec.Meta(ge=0.0, le=0.5)] = 0.05
+    heading_bias_deg: Angle = 0.0
+    odom_frac: Annotated[float, msgspec.Meta(ge=0.0, le=0.5)] = 0.02
+
+
+class Circle(_S):
+    center: XY
+    radius: Pos
+
+
+class Obstacle(_S):
+    circle: Circle | None = None
+    polygon: tuple[XY, ...] | None = None
+
+    def __post_init__(self):
+        if (self.circle is None) == (self.polygon is None):
+            raise ValueError("an obstacle is exactly one of circle or polygon")
+        if self.polygon is not None and len(self.polygon) < 3:
+            raise ValueError("a polygon needs at least 3 points")
+
+
+class Fault(_S):
+    at_s: NonNeg
+    kind: Literal[
+        "kill", "restart", "pause", "partition", "loss", "delay", "duplicate", "reorder",
+        "swizzle", "blackout", "misread", "compass-bias", "world-restart",
+    ]
+    vehicle: Annotated[int, msgspec.Meta(ge=1)] | None = None
+    duration_s: NonNeg | None = None
+    groups: tuple[tuple[Annotated[int, msgspec.Meta(ge=1)], ...], ...] | None = None
+    one_way: bool = False
+    value: Annotated[float, msgspec.Meta(ge=-1e6, le=1e6)] | None = None
+
+    def __post_init__(self):
+        if self.kind in ("kill", "restart", "pause", "blackout", "misread", "compass-bias") \
+                and self.vehicle is None:
+            raise ValueError(f"fault '{self.kind}' needs 'vehicle'")
+        if self.kind in ("pause", "partition", "loss", "delay", "duplicate", "reorder",
+                         "swizzle", "blackout") and self.duration_s is None:
+            raise ValueError(f"fault '{self.kind}' needs 'duration_s'")
+        if self.kind == "partition" and not self.groups:
+            raise ValueError("fault 'partition' needs 'groups'")
+        if self.kind in ("loss", "duplicate", "reorder", "misread") and self.value is not None \
+                and not 0.0 <= self.value <= 1.0:
+            raise ValueError(f"fault '{self.kind}' value is a probability in [0, 1]")
+
+
+class Scenario(_S):
+    name: Annotated[str, msgspec.Meta(min_length=1, max_length=128)]
+    swarm: Swarm
+    seed: Annotated[int, msgspec.Meta(ge=0, le=2**63 - 1)] = 0
+    description: str = ""
+    pattern: Pattern = Pattern()
+    strategy: Strategy = Strategy()
+    run: Run = Run()
+    world: World = World()
+    vehicle: Vehicle = Vehicle()
+    camera: Camera = Camera()
+    channel: Channel = Channel()
+    noise: Noise = Noise()
+    obstacles: tuple[Obstacle, ...] = ()
+    faults: tuple[Fault, ...] = ()
+
+    def __post_init__(self):
+        for f in self.faults:
+            for vid in ([f.vehicle] if f.vehicle is not None else []) + \
+                    [v for g in (f.groups or ()) for v in g]:
+                if vid > self.swarm.count:
+                    raise ValueError(f"fault '{f.kind}' names vehicle {vid} of {self.swarm.count}")
+
+
+# ------------------------------------------------------------------------ loading
+_PATH = re.compile(r"\$((?:\.[A-Za-z_][\w-]*|\[\d+\])*)")
+
+
+def _key_of(err: msgspec.ValidationError) -> tuple[str, str]:
+    text = str(err)
+    problem, _, where = text.rpartition(" - at `")
+    if not problem:
+        problem, where = text, ""
+    key = ""
+    m = _PATH.match(where.rstrip("`")) if where else None
+    if m:
+        key = m.group(1).lstrip(".")
+    unknown = re.match(r"Object contains unknown field `([^`]+)`", problem)
+    if unknown:
+        key = f"{key}.{unknown.group(1)}" if key else unknown.group(1)
+        problem = "unknown key"
+    missing = re.match(r"Object missing required field `([^`]+)`", problem)
+    if missing:
+        key = f"{key}.{missing.group(1)}" if key else missing.group(1)
+        problem = "required key is missing"
+    return key, problem
+
+
+def from_dict(data: dict[str, Any]) -> Scenario:
+    """Validate a raw table.  Raises :class:`ScenarioError` naming the key."""
+    try:
+        return msgspec.convert(data, Scenario, strict=False)
+    except msgspec.ValidationError as e:
+        key, problem = _key_of(e)
+        raise ScenarioError(key, problem) from None
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: TOML syntax (``1.5``, ``true``, ``[1, 2]``, ``"x"``) or a bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(data: dict[str, Any], sets: list[str]) -> dict[str, Any]:
+    """Return a copy of ``data`` with ``section.key=value`` overrides applied."""
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    for item in sets:
+        path, eq, value = item.partition("=")
+        if not eq or not path.strip():
+            raise ScenarioError(path.strip(), f"override {item!r} is not section.key=value")
+        parts = path.strip().split(".")
+        node = out
+        for p in parts[:-1]:
+            nxt = node.get(p)
+            if nxt is None:
+                nxt = node[p] = {}
+            elif not isinstance(nxt, dict):
+                raise ScenarioError(path, f"'{p}' is not a section")
+            else:
+                nxt = node[p] = dict(nxt)
+            node = nxt
+        node[parts[-1]] = parse_value(value.strip())
+    return out
+
+
+def loads(text: str, sets: list[str] = ()) -> Scenario:
+    """Parse TOML scenario text, apply overrides, validate."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError("", f"not valid TOML: {e}") from None
+    return from_dict(apply_overrides(data, list(sets)))
+
+
+def to_dict(s: Scenario) -> dict[str, Any]:
+    """The full scenario with every default filled in (JSON-able; echoed in summary.json)."""
+    return msgspec.to_builtins(s)
+
+
+def eps_tr(s: Scenario) -> float:
+    return s.strategy.eps_tr_frac * s.pattern.d_e
+
+
+def phi_e(s: Scenario) -> float:
+    return math.radians(s.pattern.phi_e_deg)

@@ -1,0 +1,1 @@
+"""The vehicle: a sans-IO state machine (``Vehicle.handle(event, now) -> list[action]``)."""

@@ -1,0 +1,1 @@
+"""shoal.world: physics (pymunk), sensors, the acoustic channel, the world loop and its Zenoh adapter."""
