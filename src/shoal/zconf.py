@@ -1,0 +1,45 @@
+"""Zenoh session configuration shared by every process, as plain data (no zenoh import).
+
+The arguments follow the zenoh-python examples (``--mode``, ``--connect``, ``--listen``,
+``--config``) plus ``--user``/``--password`` for the router's access control.  Adapters
+turn the dict into a session config with ``zenoh.Config.from_json5(json.dumps(d))``,
+after loading ``--config`` (a json5 file) as the base if given.
+"""
+
+import argparse
+from typing import Any
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def add_arguments(parser: argparse.ArgumentParser, mode: str = "client") -> None:
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--mode", "-m", choices=["peer", "client", "router"], default=mode,
+                   help=f"zenoh session mode (default {mode})")
+    g.add_argument("--connect", "-e", action="append", default=None, metavar="ENDPOINT",
+                   help=f"endpoint to connect to (default {DEFAULT_ENDPOINT} for clients)")
+    g.add_argument("--listen", "-l", action="append", default=None, metavar="ENDPOINT",
+                   help="endpoint to listen on")
+    g.add_argument("--config", "-c", default=None, metavar="FILE",
+                   help="a zenoh json5 config file used as the base")
+    g.add_argument("--user", default=None, help="access-control user name")
+    g.add_argument("--password", default=None, help="access-control password")
+    g.add_argument("--connect-timeout-ms", type=int, default=5000,
+                   help="give up connecting to the router after this long (-1: wait forever)")
+
+
+def config_dict(args: argparse.Namespace) -> dict[str, Any]:
+    """The json5 insertions for a session: ``{dotted.path: value}``, applied in order."""
+    out: dict[str, Any] = {"mode": args.mode}
+    connect = args.connect or ([DEFAULT_ENDPOINT] if args.mode == "client" else [])
+    if connect:
+        out["connect/endpoints"] = list(connect)
+        out["connect/timeout_ms"] = args.connect_timeout_ms
+    if args.listen:
+        out["listen/endpoints"] = list(args.listen)
+    out["scouting/multicast/enabled"] = False
+    out["scouting/gossip/enabled"] = False
+    if args.user is not None or args.password is not None:
+        out["transport/auth/usrpwd/user"] = args.user or ""
+        out["transport/auth/usrpwd/password"] = args.password or ""
+    return out
