@@ -43,3 +43,14 @@ def config_dict(args: argparse.Namespace) -> dict[str, Any]:
         out["transport/auth/usrpwd/user"] = args.user or ""
         out["transport/auth/usrpwd/password"] = args.password or ""
     return out
+
+
+def build(config_cls: Any, args: argparse.Namespace) -> Any:
+    """A session config built with the caller's ``zenoh.Config`` class (passed in, so this
+    module stays free of zenoh): ``conf = zconf.build(zenoh.Config, args)``."""
+    import json
+
+    conf = config_cls.from_file(args.config) if args.config else config_cls()
+    for path, value in config_dict(args).items():
+        conf.insert_json5(path, json.dumps(value))
+    return conf
