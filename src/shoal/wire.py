@@ -144,7 +144,13 @@ class Rx(_Msg, tag="rx"):
 
 # ---------------------------------------------------------------- telemetry
 class Status(_Msg, tag="status"):
-    """Vehicle telemetry for the recorder and the launcher (never read by vehicles)."""
+    """Vehicle telemetry for the recorder and the launcher (never read by vehicles).
+
+    ``slot`` and ``axis_deg`` are in the plan's common frame (origin at the lowest member
+    id's position when the tables were taken, compass-aligned axes); ``members`` the
+    vehicles of the plan of ``epoch``; ``phase`` one of scan, share, plan, transit, adwcc,
+    arrived, lost (and rejoin, consensus).
+    """
 
     src: Vid
     t: Time
@@ -153,6 +159,7 @@ class Status(_Msg, tag="status"):
     digest: Name = ""
     ord: int | None = None
     slot: tuple[Coord, Coord] | None = None
+    axis_deg: Angle | None = None
     members: tuple[Vid, ...] = ()
     lost: tuple[Vid, ...] = ()
     hampered: bool = False
