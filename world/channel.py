@@ -1,0 +1,345 @@
+"""The acoustic medium: every vehicle-to-vehicle packet passes through here.
+
+Pure python + numpy: no zenoh, no pymunk, no clock.  Time (``now``) and vehicle positions
+are passed in by the world loop; randomness comes from the generator given at construction
+(the world passes ``shoal.rng.stream(seed, "channel")``).  Semantics (docs/channel.md,
+docs/architecture.md "Traffic accounting"):
+
+* A *transmission* is one Tx accepted by a sender's modem: one airtime, its bytes counted
+  once.  It addresses one *packet* per receiver (every other vehicle for a broadcast,
+  ``dst`` 0; one for a unicast).  ``pid`` numbers transmissions, so a packet is (pid, dst).
+* Each sender's modem sends its queue one transmission after another: transmission k starts
+  when k-1's airtime (``8 * len(payload) / bitrate``) is over, so a sender's throughput never
+  exceeds the bitrate.  At most ``queue_limit`` transmissions may wait behind the one on the
+  air; more are dropped as ``queue_full``.
+* A transmission's fate per receiver is decided when it starts, from the positions given at
+  the first ``submit``/``poll`` call at or after its start time (at most one world step
+  late): beyond ``range_m`` -> ``range``; link cut by a partition -> ``partition``; else lost
+  with probability ``loss + loss_per_100m * d / 100 (+ loss burst)`` -> ``loss``; else it
+  arrives at ``t_start + airtime + d / sound_speed (+ delay burst)`` plus, with probability
+  ``reorder_p``, a uniform extra delay up to ``reorder_delay_s``.  With probability
+  ``duplicate_p`` an extra copy arrives up to ``reorder_delay_s`` later (counted in
+  ``duplicates``, never in ``packets_delivered``).
+* Every packet ends delivered or dropped with a reason, so at any time
+  ``packets_sent == packets_delivered + sum(packets_dropped) + in_flight`` exactly; after
+  :meth:`AcousticChannel.finish` ``in_flight`` is 0 (what was still in the water is dropped
+  as ``in_flight``).
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from array import array
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from shoal.ids import BROADCAST, VehicleId
+from shoal.scenario import Channel
+
+BURST_KINDS = ("loss", "delay", "duplicate", "reorder")
+#: reasons the channel itself produces (``reject`` may add others, e.g. "malformed")
+REASONS = ("range", "partition", "loss", "queue_full", "oversize", "invalid", "absent",
+           "in_flight")
+_DELIVERED = "delivered"
+
+
+@dataclass(frozen=True, slots=True)
+class Delivery:
+    """A packet (or a duplicate copy of one) arriving at ``dst`` at sim time ``t``."""
+
+    pid: int
+    src: VehicleId
+    dst: VehicleId
+    t_sent: float  # the transmission's start on the air
+    t: float
+    payload: bytes
+
+
+@dataclass(frozen=True, slots=True)
+class Fate:
+    """The end of one packet: ``reason`` is None when delivered (``t`` = arrival), else the
+    drop reason (``t`` = when it was decided)."""
+
+    pid: int
+    src: int
+    dst: int
+    t: float
+    reason: str | None
+
+    @property
+    def delivered(self) -> bool:
+        return self.reason is None
+
+
+@dataclass(slots=True)
+class _Tx:
+    pid: int
+    src: VehicleId
+    receivers: tuple[VehicleId, ...]
+    start: float
+    airtime: float
+    payload: bytes
+
+
+def _id_or_minus1(v: int) -> int:
+    """An id as stored in the fate table (an absurd id from bad input becomes -1)."""
+    return int(v) if 0 <= int(v) < 2**62 else -1
+
+
+class AcousticChannel:
+    """The shared acoustic medium of one run (see the module docstring for the model)."""
+
+    def __init__(self, cfg: Channel, rng: np.random.Generator, ids: Sequence[VehicleId]):
+        self.cfg = cfg
+        self.rng = rng
+        self.ids: tuple[VehicleId, ...] = tuple(sorted(VehicleId(int(i)) for i in ids))
+        if len(set(self.ids)) != len(self.ids) or any(i <= 0 for i in self.ids):
+            raise ValueError(f"vehicle ids must be distinct and >= 1: {list(ids)}")
+        self._idset = frozenset(self.ids)
+        self._pids = itertools.count()
+        self._seq = itertools.count()  # tie-breaker for heaps: deterministic FIFO order
+        self._now = 0.0
+        self._modem_free = {i: 0.0 for i in self.ids}  # end of the last scheduled airtime
+        self._waiting = {i: 0 for i in self.ids}  # transmissions queued, not yet started
+        self._starts: list[tuple[float, int, _Tx]] = []  # heap of pending transmissions
+        self._arrivals: list[tuple[float, int, Delivery, bool]] = []  # heap (t, seq, d, dup)
+        self._partition: tuple[dict[int, int], int, bool, float] | None = None
+        self._bursts: dict[str, tuple[float, float]] = {}
+        self.packets_sent = 0
+        self.packets_delivered = 0
+        self.dropped: dict[str, int] = {}
+        self.transmissions = 0
+        self.bytes_sent = 0
+        self.duplicates = 0
+        self._in_flight = 0
+        # per-packet fates, columnar (a long run has millions of packets)
+        self._f_pid, self._f_src, self._f_dst = array("q"), array("q"), array("q")
+        self._f_t, self._f_code = array("d"), array("h")
+        self._codes: dict[str, int] = {_DELIVERED: 0}
+        self._names: list[str] = [_DELIVERED]
+
+    # ------------------------------------------------------------------ public API
+    def airtime(self, nbytes: int) -> float:
+        """Seconds on the air for a payload of ``nbytes`` bytes."""
+        return 8.0 * nbytes / self.cfg.bitrate_bps
+
+    def submit(self, now: float, src: VehicleId, dst: VehicleId, payload: bytes,
+               positions: Mapping[VehicleId, tuple[float, float]]) -> int:
+        """Hand a Tx of vehicle ``src`` to its modem (``dst`` 0 = broadcast); return its pid.
+
+        Bad addressing (unknown ``src`` or ``dst``, ``dst == src``) is one packet dropped as
+        ``invalid``; a payload over ``max_packet_bytes`` drops every addressed packet as
+        ``oversize``; a full modem queue drops them as ``queue_full``.  Never raises on input.
+        """
+        self._advance(now, positions)
+        pid = next(self._pids)
+        src, dst = VehicleId(int(src)), VehicleId(int(dst))
+        if src not in self._idset or (dst != BROADCAST and (dst not in self._idset or dst == src)):
+            self._drop_now(pid, src, (dst,), now, "invalid")
+            return pid
+        receivers = tuple(i for i in self.ids if i != src) if dst == BROADCAST else (dst,)
+        self.packets_sent += len(receivers)
+        if len(payload) > self.cfg.max_packet_bytes:
+            self._record(pid, src, receivers, now, "oversize")
+        elif self._waiting[src] >= self.cfg.queue_limit:
+            self._record(pid, src, receivers, now, "queue_full")
+        else:
+            self._schedule(now, pid, src, receivers, bytes(payload))
+            self._advance(now, positions)
+        return pid
+
+    def reject(self, now: float, src: VehicleId, reason: str) -> None:
+        """A Tx from ``src`` that did not decode: one packet dropped with ``reason``."""
+        pid = next(self._pids)
+        self._drop_now(pid, VehicleId(int(src)), (BROADCAST,), now, str(reason))
+
+    def poll(self, now: float, positions: Mapping[VehicleId, tuple[float, float]]
+             ) -> list[Delivery]:
+        """Every delivery (and duplicate copy) due by ``now``, in arrival order."""
+        self._advance(now, positions)
+        out: list[Delivery] = []
+        arrivals = self._arrivals
+        while arrivals and arrivals[0][0] <= now:
+            _, _, d, dup = heapq.heappop(arrivals)
+            if dup:
+                self.duplicates += 1
+            else:
+                self.packets_delivered += 1
+                self._in_flight -= 1
+                self._fate(d.pid, d.src, d.dst, d.t, 0)
+            out.append(d)
+        return out
+
+    def set_partition(self, groups: Iterable[Iterable[int]], one_way: bool, until: float) -> None:
+        """Cut links between groups until sim time ``until`` (transmissions starting before).
+
+        Vehicles in no group form an implicit last group.  Symmetric: a link is cut when its
+        ends are in different groups.  One-way: only from an earlier group to a later one
+        (``[[1, 2], [3]]``: 1 and 2 cannot reach 3, 3 still reaches 1 and 2).
+        """
+        member: dict[int, int] = {}
+        groups = [list(g) for g in groups]
+        for gi, g in enumerate(groups):
+            for v in g:
+                if int(v) not in self._idset or int(v) in member:
+                    raise ValueError(f"partition group names vehicle {v} twice or unknown")
+                member[int(v)] = gi
+        self._partition = (member, len(groups), bool(one_way), float(until))
+
+    def clear_partition(self) -> None:
+        self._partition = None
+
+    def set_burst(self, kind: str, value: float, until: float) -> None:
+        """Until ``until``: add ``value`` to the loss / duplicate / reorder probability, or
+        ``value`` seconds to every delay ("delay").  A new burst of a kind replaces the old."""
+        if kind not in BURST_KINDS:
+            raise ValueError(f"unknown burst kind {kind!r}; one of {BURST_KINDS}")
+        self._bursts[kind] = (float(value), float(until))
+
+    def queued(self, src: VehicleId) -> int:
+        """Transmissions of ``src`` waiting behind the one on the air."""
+        return self._waiting.get(VehicleId(int(src)), 0)
+
+    def finish(self, now: float) -> None:
+        """End of run: every packet still queued or in the water is dropped as ``in_flight``."""
+        self._now = max(self._now, float(now))
+        while self._starts:
+            _, _, tx = heapq.heappop(self._starts)
+            self._waiting[tx.src] -= 1
+            self._in_flight -= len(tx.receivers)
+            self._record(tx.pid, tx.src, tx.receivers, self._now, "in_flight")
+        for _, _, d, dup in sorted(self._arrivals):
+            if not dup:
+                self._in_flight -= 1
+                self._record(d.pid, d.src, (d.dst,), self._now, "in_flight")
+        self._arrivals.clear()
+
+    def accounting(self) -> dict:
+        """Traffic counters (JSON-able).  sent == delivered + sum(dropped) + in_flight."""
+        return {
+            "packets_sent": self.packets_sent,
+            "packets_delivered": self.packets_delivered,
+            "packets_dropped": dict(sorted(self.dropped.items())),
+            "in_flight": self._in_flight,
+            "transmissions": self.transmissions,
+            "bytes_sent": self.bytes_sent,
+            "duplicates": self.duplicates,
+        }
+
+    @property
+    def fates(self) -> list[Fate]:
+        """Every decided packet, in the order decided (built on demand: use
+        :meth:`fate_arrays` for large runs)."""
+        names = self._names
+        return [Fate(p, s, d, t, None if c == 0 else names[c]) for p, s, d, t, c in
+                zip(self._f_pid, self._f_src, self._f_dst, self._f_t, self._f_code,
+                    strict=True)]
+
+    def fate_arrays(self) -> dict[str, np.ndarray]:
+        """Fates as numpy columns: pid, src, dst, t, code; ``reasons[code]`` names a code
+        (0 = delivered)."""
+        return {"pid": np.frombuffer(self._f_pid, dtype=np.int64).copy(),
+                "src": np.array(self._f_src, dtype=np.int64),
+                "dst": np.array(self._f_dst, dtype=np.int64),
+                "t": np.frombuffer(self._f_t, dtype=np.float64).copy(),
+                "code": np.array(self._f_code, dtype=np.int16),
+                "reasons": np.array(self._names, dtype=object)}
+
+    # ------------------------------------------------------------------ internals
+    def _schedule(self, now: float, pid: int, src: VehicleId, receivers, payload: bytes):
+        start = max(now, self._modem_free[src])
+        air = self.airtime(len(payload))
+        self._modem_free[src] = start + air
+        self._waiting[src] += 1
+        self._in_flight += len(receivers)
+        self.transmissions += 1
+        self.bytes_sent += len(payload)
+        tx = _Tx(pid, src, receivers, start, air, payload)
+        heapq.heappush(self._starts, (start, next(self._seq), tx))
+
+    def _advance(self, now: float, positions) -> None:
+        now = float(now)
+        if now < self._now:
+            raise ValueError(f"channel time went backwards: {now} < {self._now}")
+        self._now = now
+        while self._starts and self._starts[0][0] <= now:
+            _, _, tx = heapq.heappop(self._starts)
+            self._waiting[tx.src] -= 1
+            self._start(tx, positions)
+
+    def _active(self, kind: str, t: float) -> float:
+        b = self._bursts.get(kind)
+        return b[0] if b is not None and t < b[1] else 0.0
+
+    def _cut(self, src: int, rx: np.ndarray, t: float) -> np.ndarray:
+        if self._partition is None or t >= self._partition[3]:
+            return np.zeros(len(rx), dtype=bool)
+        member, rest, one_way, _ = self._partition
+        gs = member.get(src, rest)
+        gd = np.array([member.get(int(r), rest) for r in rx])
+        return gs < gd if one_way else gs != gd
+
+    def _start(self, tx: _Tx, positions) -> None:
+        """Decide the fate of every packet of ``tx`` as it goes on the air (vectorised)."""
+        cfg, t0 = self.cfg, tx.start
+        rx = np.array(tx.receivers, dtype=np.int64)
+        n = len(rx)
+        if n == 0:
+            return
+        p0 = positions.get(tx.src)
+        pos = [positions.get(r) for r in tx.receivers]
+        absent = np.array([p is None or p0 is None for p in pos])
+        xy = np.array([p if p is not None else (np.nan, np.nan) for p in pos], dtype=float)
+        d = np.hypot(*(xy - (np.asarray(p0, dtype=float) if p0 is not None else np.nan)).T)
+        u = self.rng.random((5, n))  # loss, duplicate, reorder?, reorder delay, dup delay
+        p_loss = np.clip(cfg.loss + cfg.loss_per_100m * d / 100.0 + self._active("loss", t0),
+                         0.0, 1.0)
+        reason = np.full(n, _DELIVERED, dtype=object)
+        reason[u[0] < p_loss] = "loss"
+        reason[self._cut(int(tx.src), rx, t0)] = "partition"
+        reason[d > cfg.range_m] = "range"
+        reason[absent] = "absent"
+        ok = reason == _DELIVERED
+        for why in ("range", "partition", "loss", "absent"):
+            sel = reason == why
+            if sel.any():
+                self._in_flight -= int(sel.sum())
+                self._record(tx.pid, tx.src, tuple(rx[sel]), t0, why)
+        if not ok.any():
+            return
+        reorder_p = min(1.0, cfg.reorder_p + self._active("reorder", t0))
+        dup_p = min(1.0, cfg.duplicate_p + self._active("duplicate", t0))
+        arrive = (t0 + tx.airtime + d / cfg.sound_speed_mps + self._active("delay", t0)
+                  + np.where(u[2] < reorder_p, u[3] * cfg.reorder_delay_s, 0.0))
+        dup = u[1] < dup_p
+        for k in np.flatnonzero(ok):
+            dv = Delivery(tx.pid, tx.src, VehicleId(int(rx[k])), t0, float(arrive[k]),
+                          tx.payload)
+            heapq.heappush(self._arrivals, (dv.t, next(self._seq), dv, False))
+            if dup[k]:
+                t_dup = dv.t + float(u[4, k]) * cfg.reorder_delay_s
+                copy = Delivery(dv.pid, dv.src, dv.dst, t0, t_dup, tx.payload)
+                heapq.heappush(self._arrivals, (t_dup, next(self._seq), copy, True))
+
+    def _drop_now(self, pid: int, src: int, dsts, t: float, reason: str) -> None:
+        self.packets_sent += len(dsts)
+        self._record(pid, _id_or_minus1(src), [_id_or_minus1(d) for d in dsts], t, reason)
+
+    def _record(self, pid: int, src: int, dsts, t: float, reason: str) -> None:
+        self.dropped[reason] = self.dropped.get(reason, 0) + len(dsts)
+        code = self._codes.get(reason)
+        if code is None:
+            code = self._codes[reason] = len(self._names)
+            self._names.append(reason)
+        for dst in dsts:
+            self._fate(pid, src, int(dst), t, code)
+
+    def _fate(self, pid: int, src: int, dst: int, t: float, code: int) -> None:
+        self._f_pid.append(pid)
+        self._f_src.append(int(src))
+        self._f_dst.append(dst)
+        self._f_t.append(t)
+        self._f_code.append(code)
