@@ -1,0 +1,88 @@
+"""Scenario files for ``shoal run``: resolve a name or a path, read, override, validate, write.
+
+A SCENARIO argument is either a path to a TOML (or the launcher's resolved JSON) file, or
+the name of a shipped scenario, ``launch/scenarios/<name>.toml`` (installed as package
+data).  ``--set section.key=value``, ``--seed S`` and ``--rtf X`` are applied as overrides
+*before* strict validation (``shoal.scenario``), so they are checked like the file itself.
+The fully resolved scenario (every default filled in) is written as ``DIR/scenario.json``
+and handed to every process, so all of them read exactly the same values.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from shoal import scenario as sc
+
+
+def shipped_names() -> list[str]:
+    """Names of the scenarios shipped with the package, sorted."""
+    folder = resources.files("shoal.launch") / "scenarios"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def shipped_text(name: str) -> str:
+    return (resources.files("shoal.launch") / "scenarios" / f"{name}.toml").read_text()
+
+
+def _raw_table(spec: str) -> tuple[dict, str]:
+    """The raw (unvalidated) table of a scenario name or path, and where it came from."""
+    path = Path(spec)
+    if path.suffix in (".toml", ".json") or path.exists():
+        try:
+            text = path.read_text()
+        except OSError as e:
+            raise sc.ScenarioError("", f"cannot read {spec}: {e.strerror or e}") from None
+        if path.suffix == ".json":
+            try:
+                data = json.loads(text)
+            except json.JSONDecodeError as e:
+                raise sc.ScenarioError("", f"{spec} is not valid JSON: {e}") from None
+            if not isinstance(data, dict):
+                raise sc.ScenarioError("", f"{spec} must hold a JSON object")
+            return data, str(path)
+        try:
+            return tomllib.loads(text), str(path)
+        except tomllib.TOMLDecodeError as e:
+            raise sc.ScenarioError("", f"{spec} is not valid TOML: {e}") from None
+    names = shipped_names()
+    if spec not in names:
+        raise sc.ScenarioError(
+            "", f"no scenario file or shipped scenario named {spec!r} "
+                f"(shipped: {', '.join(names)})")
+    return tomllib.loads(shipped_text(spec)), f"shipped:{spec}"
+
+
+def load(spec: str, sets: list[str] = (), seed: int | None = None,
+         rtf: float | None = None) -> tuple[sc.Scenario, str]:
+    """Resolve, override and validate.  Returns (scenario, source).  Raises ScenarioError."""
+    overrides = list(sets)
+    if seed is not None:
+        overrides.append(f"seed={int(seed)}")
+    if rtf is not None:
+        overrides.append(f"run.rtf={float(rtf)!r}")
+    data, source = _raw_table(spec)
+    return sc.from_dict(sc.apply_overrides(data, overrides)), source
+
+
+def check_spawn(s: sc.Scenario):
+    """Initial poses, checking Assumption 1 (``shoal.spawn``).  Raises ``spawn.SpawnError``."""
+    from shoal import spawn
+
+    return spawn.initial_poses(s)
+
+
+def write_resolved(directory: Path, s: sc.Scenario) -> Path:
+    """Write ``DIR/scenario.json`` (the full scenario, defaults filled in); return its path."""
+    directory.mkdir(parents=True, exist_ok=True)
+    out = directory / "scenario.json"
+    out.write_text(json.dumps(sc.to_dict(s), indent=2) + "\n")
+    return out
+
+
+def read_resolved(path: Path) -> sc.Scenario:
+    """Read a ``scenario.json`` written by :func:`write_resolved`."""
+    return sc.from_dict(json.loads(Path(path).read_text()))

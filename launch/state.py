@@ -1,0 +1,174 @@
+"""What the launcher knows about a running swarm, built only from bus messages.
+
+:class:`RunState` is fed decoded messages (live from the recorder's subscription, or
+replayed from ``run.mcap`` by ``shoal report``) and keeps: the sim clock, ground-truth
+tracks, each vehicle's latest :class:`shoal.wire.Status` and its phase timeline, reaction
+lag samples and world events.  It decides when the formation is complete:
+
+    every live vehicle's latest Status has phase "arrived" in the same epoch, and the
+    vehicles arrived in that epoch are exactly that epoch's members.
+"""
+
+from __future__ import annotations
+
+from array import array
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from shoal import keys, wire
+
+ARRIVED = "arrived"
+
+
+@dataclass
+class VehicleLog:
+    """Telemetry of one vehicle: latest status, phase changes ``(t, phase, epoch)``."""
+
+    latest: wire.Status | None = None
+    timeline: list[tuple[float, str, int]] = field(default_factory=list)
+    arrived_t: dict[int, float] = field(default_factory=dict)  # epoch -> first arrival t
+    lags: list[float] = field(default_factory=list)
+    hampered_ever: bool = False
+
+
+class RunState:
+    """Accumulates bus traffic of one run (no IO, no clock: wall times are passed in)."""
+
+    def __init__(self, run: str, count: int, track_dt: float = 0.2):
+        self.run = run
+        self.count = count
+        self.t = 0.0
+        self.clock_rtf = 0.0
+        self.steps = 0
+        self.vehicles: dict[int, VehicleLog] = {}
+        #: truth track per vehicle, flat ``t, x, y, heading`` doubles, >= track_dt apart
+        self.tracks: dict[int, array] = {}
+        self.track_dt = track_dt
+        self._last_track_t = -1e18
+        self.initial: dict[int, tuple[float, float, float]] | None = None
+        self.latest_truth: wire.Truth | None = None
+        self.events: list[wire.Event] = []
+        self.by_kind: Counter = Counter()
+        self.senders: Counter = Counter()  # vehicle ids seen publishing on their own keys
+        self.alive: set[str] = set()       # liveliness tokens currently up (world, agent/<id>)
+        self.epoch_start: dict[int, float] = {}
+
+    # ------------------------------------------------------------------ feeding
+    def feed(self, key: str, msg) -> None:
+        """Account one decoded wire message received on ``key``."""
+        self.by_kind[type(msg).__name__] += 1
+        parsed = keys.parse_agent(key)
+        if parsed is not None and parsed[1] in keys.AGENT_KINDS_OUT:
+            self.senders[int(parsed[0])] += 1
+        if isinstance(msg, wire.Clock):
+            self.t = max(self.t, msg.t)
+            self.clock_rtf, self.steps = msg.rtf, msg.step
+        elif isinstance(msg, wire.Truth):
+            self._truth(msg)
+        elif isinstance(msg, wire.Status):
+            self._status(msg)
+        elif isinstance(msg, wire.Event):
+            self.events.append(msg)
+
+    def _truth(self, msg: wire.Truth) -> None:
+        self.t = max(self.t, msg.t)
+        self.latest_truth = msg
+        if self.initial is None:
+            self.initial = {p.id: (p.x, p.y, p.heading_deg) for p in msg.poses}
+        if msg.t - self._last_track_t < self.track_dt:
+            return
+        self._last_track_t = msg.t
+        for p in msg.poses:
+            self.tracks.setdefault(int(p.id), array("d")).extend((msg.t, p.x, p.y, p.heading_deg))
+
+    def _status(self, msg: wire.Status) -> None:
+        log = self.vehicles.setdefault(int(msg.src), VehicleLog())
+        prev = log.latest
+        if prev is None or (prev.phase, prev.epoch) != (msg.phase, msg.epoch):
+            log.timeline.append((msg.t, msg.phase, msg.epoch))
+        if msg.phase == ARRIVED and msg.epoch not in log.arrived_t:
+            log.arrived_t[msg.epoch] = msg.t
+        self.epoch_start.setdefault(msg.epoch, msg.t)
+        if msg.lag_ms > 0:
+            log.lags.append(msg.lag_ms)
+        log.hampered_ever |= msg.hampered
+        log.latest = msg
+
+    def liveliness(self, key: str, put: bool) -> None:
+        """A liveliness token ``shoal/<run>/alive/<who>`` appeared (put) or vanished."""
+        base = keys.alive(self.run, "")
+        if not str(key).startswith(base):
+            return
+        who = str(key)[len(base):]
+        (self.alive.add if put else self.alive.discard)(who)
+
+    # ------------------------------------------------------------------ queries
+    def live_agents(self) -> set[int]:
+        return {int(w.split("/")[1]) for w in self.alive if w.startswith("agent/")}
+
+    def phase_counts(self) -> Counter:
+        return Counter(v.latest.phase for v in self.vehicles.values() if v.latest is not None)
+
+    def final_epoch(self) -> int | None:
+        """The highest epoch any live vehicle reports (all vehicles if none is live)."""
+        live = self.live_agents() or set(self.vehicles)
+        epochs = [self.vehicles[v].latest.epoch for v in live
+                  if v in self.vehicles and self.vehicles[v].latest is not None]
+        return max(epochs) if epochs else None
+
+    def complete(self) -> bool:
+        """The formation is complete (see the module docstring)."""
+        live = self.live_agents()
+        if not live:
+            return False
+        latest = [self.vehicles[v].latest if v in self.vehicles else None for v in live]
+        if any(s is None or s.phase != ARRIVED for s in latest):
+            return False
+        epochs = {s.epoch for s in latest}
+        if len(epochs) != 1:
+            return False
+        members = {int(m) for m in latest[0].members}
+        return bool(members) and members == live
+
+    def t_cvg(self) -> float | None:
+        """Sim time at which the last member of the final epoch reported arrival."""
+        e = self.final_epoch()
+        if e is None:
+            return None
+        times = [v.arrived_t.get(e) for v in self.vehicles.values()
+                 if v.latest is not None and v.latest.epoch == e]
+        return max(times) if times and None not in times else None
+
+    def plan_of_epoch(self, epoch: int) -> dict[int, wire.Status]:
+        """The latest status of every vehicle that reports ``epoch`` with a slot."""
+        return {vid: v.latest for vid, v in self.vehicles.items()
+                if v.latest is not None and v.latest.epoch == epoch and v.latest.ord is not None
+                and v.latest.slot is not None}
+
+    def position_at(self, vid: int, t: float) -> tuple[float, float] | None:
+        """Ground-truth position of ``vid`` at the last truth sample not after ``t``."""
+        tr = self.track_array(vid)
+        if not len(tr):
+            return None
+        i = max(0, int(np.searchsorted(tr[:, 0], t, side="right")) - 1)
+        return float(tr[i, 1]), float(tr[i, 2])
+
+    def track_array(self, vid: int) -> np.ndarray:
+        """(T, 4) array of ``t, x, y, heading_deg`` for one vehicle."""
+        return np.frombuffer(self.tracks.get(vid, array("d")), float).reshape(-1, 4).copy()
+
+    def lags(self) -> np.ndarray:
+        return np.asarray([x for v in self.vehicles.values() for x in v.lags], float)
+
+    def phase_durations(self, t_end: float) -> dict[int, dict[str, float]]:
+        """Sim seconds each vehicle spent in each phase, up to ``t_end``."""
+        out: dict[int, dict[str, float]] = {}
+        for vid, v in self.vehicles.items():
+            acc: Counter = Counter()
+            for (t0, phase, _), nxt in zip(v.timeline, v.timeline[1:] + [(t_end, "", 0)],
+                                           strict=True):
+                acc[phase] += max(0.0, min(nxt[0], t_end) - t0)
+            out[vid] = dict(acc)
+        return out

@@ -1,0 +1,249 @@
+"""``DIR/summary.json``: the outputs-of-a-run contract (DESIGN.md "Outputs of a run").
+
+Assembled from what the launcher observed on the bus (:class:`shoal.launch.state.RunState`:
+ground truth, statuses), the world's own report (``DIR/world.json``: traffic accounting)
+and the supervisor's process records.  Positions are ground truth in the world frame.
+
+* A vehicle's slot in the world frame is the anchor's (lowest member id) truth position
+  when the plan's tables were taken plus ``Status.slot`` (common frame, compass-aligned
+  axes, origin at the anchor).  For the first epoch that is the anchor's initial pose
+  (vehicles scan in place); for a later epoch its truth position when the epoch began.
+* Table-1 metrics (paper Fig. 7, Table 1) come from ``shoal.metrics.formation_errors`` on the
+  FINAL truth poses; ``parent_id`` is the vehicle holding the parent slot (parent ord from
+  ``shoal.pattern.make_pattern(...).slots(n).parent``).
+* ``t_lb`` (DESIGN.md §9) = one 360-degree scan at the yaw rate + the airtime of one
+  neighbour table + the bottleneck-optimal longest leg (``shoal.assign.plan(...,
+  "bottleneck")`` on the true initial positions) at full speed.  A neighbour table is
+  counted as ONE full acoustic packet (``channel.max_packet_bytes``): the smallest a table
+  can cost when it does not fit in less, so the bound stays a lower bound.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import msgspec
+import numpy as np
+
+from shoal import assign, metrics, pattern
+from shoal import scenario as sc
+from shoal.ids import VehicleId, vehicle_ids
+
+from .state import RunState
+
+SUMMARY_VERSION = 1
+
+
+def _pose_list(p) -> list[float]:
+    return [round(float(p[0]), 4), round(float(p[1]), 4), round(float(p[2]), 3)]
+
+
+def initial_poses(s: sc.Scenario, state: RunState) -> dict[int, tuple[float, float, float]]:
+    """Initial truth poses: the first truth sample, else the scenario's spawn."""
+    if state.initial:
+        return dict(state.initial)
+    from shoal import spawn
+
+    return {int(p.id): (p.x, p.y, p.heading_deg) for p in spawn.initial_poses(s)}
+
+
+def final_poses(state: RunState, initial: dict) -> dict[int, tuple[float, float, float]]:
+    if state.latest_truth is None:
+        return dict(initial)
+    return {int(p.id): (p.x, p.y, p.heading_deg) for p in state.latest_truth.poses}
+
+
+def lower_bound(s: sc.Scenario, initial: dict) -> tuple[float, dict]:
+    """``t_lb`` and its parts (see the module docstring)."""
+    ids = [VehicleId(i) for i in sorted(initial)]
+    pts = np.array([initial[i][:2] for i in ids], float)
+    pat = pattern.make_pattern(s.pattern.kind, s.pattern.d_e, s.pattern.phi_e_deg)
+    longest = float(assign.plan(ids, pts, pat, "bottleneck").longest)
+    scan_s = float(metrics.scan_time(s.vehicle.yaw_rate_deg_s))
+    table_bytes = int(s.channel.max_packet_bytes)
+    t_lb = float(metrics.t_lower_bound(
+        scan_s=scan_s, table_bytes=table_bytes, bitrate_bps=s.channel.bitrate_bps,
+        longest_leg_m=longest, v_max=s.vehicle.max_speed))
+    return t_lb, {"scan_s": scan_s, "table_bytes": table_bytes,
+                  "table_airtime_s": table_bytes * 8 / s.channel.bitrate_bps,
+                  "bottleneck_longest_leg_m": longest,
+                  "leg_s": longest / s.vehicle.max_speed}
+
+
+def plan_in_world(state: RunState, initial: dict, epoch: int | None):
+    """(ord_of, slot_world, axis_deg, members, parent ords) of the final epoch's plan."""
+    if epoch is None:
+        return {}, {}, None, [], ()
+    plan = state.plan_of_epoch(epoch)
+    if not plan:
+        return {}, {}, None, [], ()
+    any_status = next(iter(plan.values()))
+    members = sorted({int(m) for m in any_status.members} | set(plan))
+    anchor = min(members)
+    first_epoch = min(state.epoch_start) if state.epoch_start else epoch
+    if epoch == first_epoch or anchor not in state.tracks:
+        origin = np.array(initial[anchor][:2], float)
+    else:
+        origin = np.array(state.position_at(anchor, state.epoch_start[epoch]), float)
+    ord_of = {vid: int(st.ord) for vid, st in plan.items()}
+    slot_world = {vid: origin + np.array(st.slot, float) for vid, st in plan.items()}
+    axis = next((st.axis_deg for st in plan.values() if st.axis_deg is not None), None)
+    return ord_of, slot_world, axis, members, None
+
+
+def parent_ords(s: sc.Scenario, n: int) -> tuple[int | None, ...]:
+    pat = pattern.make_pattern(s.pattern.kind, s.pattern.d_e, s.pattern.phi_e_deg)
+    return tuple(pat.slots(n).parent)
+
+
+def _errors(s, final, ord_of, parents, axis) -> tuple[dict, list[dict]]:
+    if not ord_of or axis is None:
+        return {"max_rel_distance_error": None, "max_rel_angle_error": None}, []
+    fe = metrics.formation_errors(
+        {VehicleId(v): final[v][:2] for v in ord_of if v in final},
+        {VehicleId(v): o for v, o in ord_of.items() if v in final},
+        parents, float(axis), s.pattern.d_e, s.pattern.phi_e_deg)
+    per_child = [{"id": int(c.id), "parent_id": int(c.parent_id), "d_re": float(c.d_re),
+                  "phi_re_deg": float(c.phi_re_deg), "rel_d": float(c.rel_d),
+                  "rel_phi": float(c.rel_phi)} for c in fe.per_child]
+    return {"max_rel_distance_error": float(fe.max_rel_distance_error),
+            "max_rel_angle_error": float(fe.max_rel_angle_error)}, per_child
+
+
+def traffic(world_report: dict | None) -> dict:
+    """The channel's accounting from ``world.json`` (whatever the world's report calls it)."""
+    if not world_report:
+        return {"packets_sent": None, "packets_delivered": None, "packets_dropped": {},
+                "bytes_sent": None, "source": "missing world.json"}
+    for key in ("traffic", "channel", "accounting"):
+        acc = world_report.get(key)
+        if isinstance(acc, dict) and "packets_sent" in acc:
+            return dict(acc)
+    return {"packets_sent": None, "packets_delivered": None, "packets_dropped": {},
+            "bytes_sent": None, "source": "no accounting in world.json"}
+
+
+def _percentiles(x: np.ndarray) -> dict:
+    if x.size == 0:
+        return {"p50": None, "p95": None, "max": None, "n": 0}
+    return {"p50": float(np.percentile(x, 50)), "p95": float(np.percentile(x, 95)),
+            "max": float(x.max()), "n": int(x.size)}
+
+
+def _phase_stats(durations: dict[int, dict[str, float]]) -> dict:
+    phases = sorted({p for d in durations.values() for p in d})
+    out = {}
+    for p in phases:
+        vals = np.array([d.get(p, 0.0) for d in durations.values()], float)
+        out[p] = {"mean": float(vals.mean()), "max": float(vals.max())}
+    return out
+
+
+def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, processes: list[dict],
+          wall_s: float, run_wall_s: float, converged: bool, end_reason: str,
+          extra: dict | None = None) -> dict:
+    """The summary dict (JSON-able)."""
+    initial = initial_poses(s, state)
+    final = final_poses(state, initial)
+    epoch = state.final_epoch()
+    ord_of, slot_world, axis, members, _ = plan_in_world(state, initial, epoch)
+    parents = parent_ords(s, len(ord_of)) if ord_of else ()
+    vid_of_ord = {o: v for v, o in ord_of.items()}
+    err, per_child = _errors(s, final, ord_of, parents, axis)
+    tracks = {VehicleId(v): state.track_array(v)[:, 1:3] for v in state.tracks}
+    dist = {int(k): float(d) for k, d in metrics.distances_travelled(tracks).items()} \
+        if tracks else {}
+    t_end = state.t
+    durations = state.phase_durations(t_end)
+    t_lb, lb_parts = lower_bound(s, initial)
+    t_cvg = state.t_cvg() if converged else None
+    vehicles = []
+    for vid in (int(v) for v in vehicle_ids(s.swarm.count)):
+        log = state.vehicles.get(vid)
+        o = ord_of.get(vid)
+        parent_ord = parents[o] if o is not None and o < len(parents) else None
+        slot = slot_world.get(vid)
+        fin = final.get(vid)
+        vehicles.append({
+            "id": vid, "ord": o,
+            "parent_id": vid_of_ord.get(parent_ord) if parent_ord is not None else None,
+            "slot": [round(float(slot[0]), 4), round(float(slot[1]), 4)] if slot is not None
+            else None,
+            "start": _pose_list(initial[vid]) if vid in initial else None,
+            "final": _pose_list(fin) if fin is not None else None,
+            "slot_error_m": float(np.hypot(*(np.array(fin[:2]) - slot)))
+            if slot is not None and fin is not None else None,
+            "distance_m": dist.get(vid, 0.0),
+            "hampered": bool(log.hampered_ever) if log else False,
+            "escapes": int(log.latest.escapes) if log and log.latest else 0,
+            "loops": int(log.latest.loops) if log and log.latest else 0,
+            "phase": log.latest.phase if log and log.latest else None,
+            "epoch": int(log.latest.epoch) if log and log.latest else None,
+            "arrived_t_s": log.arrived_t.get(epoch) if log and epoch is not None else None,
+            "time_per_phase_s": durations.get(vid, {}),
+            "counters": dict(log.latest.counters) if log and log.latest else {},
+        })
+    slot_err = [v["slot_error_m"] for v in vehicles if v["slot_error_m"] is not None]
+    distances = [v["distance_m"] for v in vehicles]
+    out = {
+        "version": SUMMARY_VERSION,
+        "scenario": sc.to_dict(s),
+        "seed": s.seed,
+        "controller": s.strategy.controller,
+        "assignment": s.strategy.assignment,
+        "converged": bool(converged),
+        "end_reason": end_reason,
+        "t_end_s": t_end,
+        "t_cvg_s": t_cvg,
+        "t_lb_s": t_lb,
+        "t_lb_parts": lb_parts,
+        "t_cvg_over_t_lb": (t_cvg / t_lb) if t_cvg is not None and t_lb > 0 else None,
+        "epoch": epoch,
+        "members": members,
+        "pattern": {"kind": s.pattern.kind, "d_e": s.pattern.d_e,
+                    "phi_e_deg": s.pattern.phi_e_deg, "axis_deg": axis},
+        "vehicles": vehicles,
+        "metrics": {
+            **err,
+            "per_child": per_child,
+            "distance_total_m": float(sum(distances)),
+            "distance_longest_m": float(max(distances)) if distances else 0.0,
+            "slot_error_max_m": float(max(slot_err)) if slot_err else None,
+            "time_per_phase_s": _phase_stats(durations),
+            "hampered": sum(v["hampered"] for v in vehicles),
+            "escapes": sum(v["escapes"] for v in vehicles),
+        },
+        "traffic": traffic(world_report),
+        "rtf_target": s.run.rtf,
+        "rtf_achieved": (t_end / run_wall_s) if run_wall_s > 0 else None,
+        "reaction_lag_ms": _percentiles(state.lags()),
+        "processes": processes,
+        "faults": [msgspec.to_builtins(f) for f in s.faults]
+        + [{"t": e.t, "kind": e.kind, **e.detail} for e in state.events
+           if e.kind not in ("start", "stop")],
+        "wall_s": wall_s,
+        "messages": dict(state.by_kind),
+    }
+    if world_report is not None:
+        out["world"] = {k: world_report[k] for k in ("rtf_achieved", "wall_s", "drops", "contacts")
+                        if k in world_report}
+    if extra:
+        out.update(extra)
+    return out
+
+
+def write(path: Path, summary: dict) -> None:
+    Path(path).write_text(json.dumps(summary, indent=1, default=_default) + "\n")
+
+
+def _default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON-able: {type(o).__name__}")
+
+
+def read(path: Path) -> dict:
+    return json.loads(Path(path).read_text())

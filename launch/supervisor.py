@@ -1,0 +1,194 @@
+"""Process supervision for ``shoal run``: spawn, readiness, death detection, shutdown.
+
+Every child is started with ``subprocess.Popen(start_new_session=True)``: it leads its own
+process group (and session), so a terminal Ctrl-C reaches only the launcher, which then
+shuts the children down in order, and signals go to the whole group (``os.killpg``), so a
+child's own children cannot survive it.  Shutdown is SIGTERM, a bounded wait, then SIGKILL
+for stragglers; every exit code is kept (a negative code is the signal that ended it).
+stdout and stderr of each child go to ``DIR/logs/<name>.out`` / ``.err`` (files, not
+pipes: a chatty child can never block on a full pipe).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+
+class SupervisorError(RuntimeError):
+    """Startup or readiness failed; the message says who and why."""
+
+
+@dataclass(frozen=True)
+class ProcSpec:
+    """A process to start: ``name`` (router, world, agent-3), its full command line."""
+
+    name: str
+    argv: tuple[str, ...]
+    required: bool = True
+
+
+@dataclass
+class Child:
+    spec: ProcSpec
+    popen: subprocess.Popen
+    out_path: Path
+    err_path: Path
+    started_wall: float
+    exit_code: int | None = None
+    ended_wall: float | None = None
+    signalled: list[str] = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def poll(self) -> int | None:
+        if self.exit_code is None:
+            code = self.popen.poll()
+            if code is not None:
+                self.exit_code, self.ended_wall = code, time.monotonic()
+        return self.exit_code
+
+    def tail(self, n: int = 5) -> str:
+        """The last ``n`` lines of the child's stderr (for error messages)."""
+        try:
+            lines = self.err_path.read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        return " | ".join(lines[-n:])
+
+    def record(self) -> dict:
+        code = self.poll()
+        out = {"name": self.name, "pid": self.pid, "exit_code": code,
+               "signals_sent": list(self.signalled)}
+        if code is not None and code < 0:
+            out["killed_by"] = signal.Signals(-code).name
+        return out
+
+
+def describe_exit(code: int | None) -> str:
+    if code is None:
+        return "still running"
+    if code < 0:
+        return f"killed by {signal.Signals(-code).name}"
+    return f"exit code {code}"
+
+
+class Supervisor:
+    """Owns every child process of a run; :meth:`shutdown` leaves none behind."""
+
+    def __init__(self, log_dir: Path, env: dict[str, str] | None = None):
+        self.log_dir = Path(log_dir)
+        self.env = env
+        self.children: list[Child] = []
+
+    def start(self, spec: ProcSpec) -> Child:
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        out_path = self.log_dir / f"{spec.name}.out"
+        err_path = self.log_dir / f"{spec.name}.err"
+        with open(out_path, "wb") as out, open(err_path, "wb") as err:
+            popen = subprocess.Popen(
+                list(spec.argv), stdin=subprocess.DEVNULL, stdout=out, stderr=err,
+                start_new_session=True, env=self.env, close_fds=True)
+        child = Child(spec, popen, out_path, err_path, time.monotonic())
+        self.children.append(child)
+        return child
+
+    def get(self, name: str) -> Child | None:
+        return next((c for c in self.children if c.name == name), None)
+
+    def poll_exited(self) -> list[Child]:
+        """Children that have exited (each reported once per call while exited)."""
+        return [c for c in self.children if c.poll() is not None]
+
+    def wait_for_line(self, child: Child, prefix: str, timeout: float,
+                      interrupted: Callable[[], bool] = lambda: False) -> str:
+        """Wait until ``child`` printed a stdout line starting with ``prefix``; return it."""
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                text = child.out_path.read_text(errors="replace")
+            except OSError:
+                text = ""
+            for line in text.splitlines():
+                if line.startswith(prefix):
+                    return line
+            if child.poll() is not None:
+                raise SupervisorError(
+                    f"{child.name} exited before it was ready ({describe_exit(child.exit_code)})"
+                    + (f": {child.tail()}" if child.tail() else ""))
+            if interrupted():
+                raise SupervisorError("interrupted")
+            if time.monotonic() > deadline:
+                raise SupervisorError(f"{child.name} did not print '{prefix}' within {timeout:g} s")
+            time.sleep(0.02)
+
+    # ------------------------------------------------------------------ shutdown
+    @staticmethod
+    def _signal_group(child: Child, sig: signal.Signals) -> None:
+        try:
+            os.killpg(child.pid, sig)
+            child.signalled.append(sig.name)
+        except ProcessLookupError:
+            pass
+        except PermissionError:  # pid reused by someone else's process: not ours to touch
+            pass
+
+    def stop(self, children: Iterable[Child], timeout: float = 5.0) -> None:
+        """SIGTERM each running child's group, wait up to ``timeout``, SIGKILL the rest."""
+        group = [c for c in children]
+        for c in group:
+            if c.poll() is None:
+                self._signal_group(c, signal.SIGTERM)
+        deadline = time.monotonic() + timeout
+        for c in group:
+            try:
+                c.popen.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+            c.poll()
+        for c in group:
+            if c.poll() is None:
+                self._signal_group(c, signal.SIGKILL)
+                c.popen.wait()
+                c.poll()
+            self._reap_group(c)
+
+    def _reap_group(self, child: Child) -> None:
+        """Kill anything left in the child's process group (its own children)."""
+        try:
+            os.killpg(child.pid, 0)
+        except (ProcessLookupError, PermissionError):
+            return
+        self._signal_group(child, signal.SIGKILL)
+
+    def shutdown(self, order: list[list[str]] | None = None, timeout: float = 5.0) -> None:
+        """Stop everything: the named groups in ``order`` first (prefix match), then the rest."""
+        done: set[int] = set()
+        for names in order or []:
+            batch = [c for c in self.children if c.pid not in done
+                     and any(c.name == n or c.name.startswith(n + "-") for n in names)]
+            self.stop(batch, timeout)
+            done.update(c.pid for c in batch)
+        self.stop([c for c in self.children if c.pid not in done], timeout)
+
+    def records(self) -> list[dict]:
+        return [c.record() for c in self.children]
+
+    def pids_file(self, path: Path) -> None:
+        """Write the children's names and pids (lets a test check for orphans)."""
+        import json
+
+        path.write_text(json.dumps(
+            [{"name": c.name, "pid": c.pid, "argv": list(c.spec.argv)} for c in self.children],
+            indent=1) + "\n")
