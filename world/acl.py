@@ -1,0 +1,153 @@
+"""Credentials and the router's access-control configuration (docs/zenoh.md).
+
+The router enforces DESIGN.md "Processes and what each may know": vehicle i may publish
+only ``agent/i/{cmd,tx,status}`` and receive only ``agent/i/{sense,rx}``; only the
+``launcher`` user (recorder, control) may read ``world/truth``.  zenoh 1.x ACL has no
+templating, so one rule set is generated per vehicle (ZENOH-NOTES.md).
+
+Flows are seen from the router: ``ingress`` = a message arriving from the client (its put,
+its subscription), ``egress`` = a message the router sends to the client (a sample for its
+subscriber, a remote subscriber's declaration that lets its publisher know someone listens).
+Everything not allowed is denied (``default_permission: "deny"``), silently: denied puts and
+subscriptions just never arrive.
+
+No zenoh import: the config is plain data, turned into a ``zenoh.Config`` by the router.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+from pathlib import Path
+from typing import Any
+
+from shoal import keys
+from shoal.ids import vehicle_ids
+
+#: the dictionary file inside an auth dir (``user:password`` lines)
+DICTIONARY = "users.txt"
+WORLD, LAUNCHER = "world", "launcher"
+#: every message kind of zenoh 1.x ACL
+ALL_MESSAGES = ("put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
+                "liveliness_token", "liveliness_query", "declare_liveliness_subscriber")
+
+
+def vehicle_user(i: int) -> str:
+    return f"vehicle{int(i)}"
+
+
+def make_credentials(count: int) -> dict[str, str]:
+    """Users ``world``, ``launcher``, ``vehicle1..count`` with random passwords."""
+    if count < 1:
+        raise ValueError(f"count must be >= 1, got {count}")
+    users = [WORLD, LAUNCHER] + [vehicle_user(i) for i in vehicle_ids(count)]
+    return {u: secrets.token_urlsafe(18) for u in users}
+
+
+def write_auth_dir(directory: str | os.PathLike, creds: dict[str, str]) -> Path:
+    """Write the router's dictionary file (mode 0600) in ``directory``; return its path."""
+    for user, pw in creds.items():
+        if not user or any(c in user + pw for c in ":\n\r") or not pw:
+            raise ValueError(f"user {user!r}: names and passwords may not contain ':' or newlines")
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / DICTIONARY
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "w") as f:
+        f.writelines(f"{u}:{p}\n" for u, p in creds.items())
+    os.chmod(path, 0o600)  # an existing file keeps its old mode through O_CREAT
+    return path
+
+
+def read_auth_dir(directory: str | os.PathLike) -> dict[str, str]:
+    """The credentials written by :func:`write_auth_dir` (for the launcher and tests)."""
+    out = {}
+    for line in (Path(directory) / DICTIONARY).read_text().splitlines():
+        user, sep, pw = line.partition(":")
+        if sep:
+            out[user] = pw
+    return out
+
+
+def _rule(rid: str, messages, flows, key_exprs) -> dict[str, Any]:
+    return {"id": rid, "permission": "allow", "messages": list(messages),
+            "flows": list(flows), "key_exprs": list(key_exprs)}
+
+
+def _vehicle_rules(run: str, i: int) -> list[dict[str, Any]]:
+    out_keys = [keys.agent(run, i, k) for k in keys.AGENT_KINDS_OUT]
+    in_keys = [keys.agent(run, i, k) for k in keys.AGENT_KINDS_IN]
+    v = vehicle_user(i)
+    return [
+        # its own outputs: publish, and learn that the world listens (write-side filtering)
+        _rule(f"{v}-pub", ["put"], ["ingress"], out_keys),
+        _rule(f"{v}-pub-match", ["declare_subscriber"], ["egress"], out_keys),
+        # its own inputs: subscribe and receive
+        _rule(f"{v}-sub", ["declare_subscriber"], ["ingress"], in_keys),
+        _rule(f"{v}-recv", ["put"], ["egress"], in_keys),
+        _rule(f"{v}-alive", ["liveliness_token"], ["ingress"], [keys.alive(run, f"agent/{i}")]),
+    ]
+
+
+def _world_rules(run: str) -> list[dict[str, Any]]:
+    inbound = [keys.agent_wildcard(run, "cmd"), keys.agent_wildcard(run, "tx"), keys.ctl(run)]
+    outbound = [keys.agent_wildcard(run, "sense"), keys.agent_wildcard(run, "rx"),
+                f"{keys.prefix(run)}/world/**"]
+    alive = f"{keys.prefix(run)}/alive/**"
+    return [
+        _rule("world-sub", ["declare_subscriber"], ["ingress"], inbound),
+        _rule("world-recv", ["put"], ["egress"], inbound),
+        _rule("world-pub", ["put"], ["ingress"], outbound),
+        _rule("world-pub-match", ["declare_subscriber"], ["egress"], outbound),
+        _rule("world-alive", ["liveliness_token"], ["ingress"], [keys.alive(run, "world")]),
+        _rule("world-watch", ["declare_liveliness_subscriber", "liveliness_query"],
+              ["ingress"], [alive]),
+        _rule("world-watch-recv", ["liveliness_token", "reply"], ["egress"], [alive]),
+    ]
+
+
+def access_control(run: str, count: int) -> dict[str, Any]:
+    """The ``access_control`` section for run ``run`` with vehicles 1..count."""
+    keys.prefix(run)  # validates the run name
+    rules = _world_rules(run) + [
+        _rule("launcher-all", ALL_MESSAGES, ["ingress", "egress"], [keys.everything(run)])]
+    subjects = [{"id": WORLD, "usernames": [WORLD]}, {"id": LAUNCHER, "usernames": [LAUNCHER]}]
+    policies = [
+        {"id": "p-world", "subjects": [WORLD], "rules": [r["id"] for r in _world_rules(run)]},
+        {"id": "p-launcher", "subjects": [LAUNCHER], "rules": ["launcher-all"]},
+    ]
+    for i in vehicle_ids(count):
+        vr = _vehicle_rules(run, i)
+        rules += vr
+        subjects.append({"id": vehicle_user(i), "usernames": [vehicle_user(i)]})
+        policies.append({"id": f"p-{vehicle_user(i)}", "subjects": [vehicle_user(i)],
+                         "rules": [r["id"] for r in vr]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules,
+            "subjects": subjects, "policies": policies}
+
+
+def router_config(run: str | None, count: int | None, listen: list[str] | str,
+                  auth_dir: str | os.PathLike | None) -> dict[str, Any]:
+    """The router's session settings as ``{json5 path: value}`` (as ``shoal.zconf``).
+
+    With ``auth_dir``: user/password authentication against its dictionary file and the
+    access control of :func:`access_control` (``run`` and ``count`` required).  Without:
+    an open router (no authentication, everything allowed).
+    """
+    listen = [listen] if isinstance(listen, str) else list(listen)
+    out: dict[str, Any] = {
+        "mode": "router",
+        "listen/endpoints": listen,
+        "scouting/multicast/enabled": False,
+        "scouting/gossip/enabled": False,
+        "scouting/delay": 0,
+    }
+    if auth_dir is not None:
+        if run is None or count is None:
+            raise ValueError("access control needs the run name and the vehicle count")
+        dictionary = Path(auth_dir) / DICTIONARY
+        if not dictionary.is_file():
+            raise FileNotFoundError(f"no credentials file {dictionary}")
+        out["transport/auth/usrpwd/dictionary_file"] = str(dictionary.resolve())
+        out["access_control"] = access_control(run, count)
+    return out

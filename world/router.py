@@ -1,0 +1,133 @@
+"""``shoal router``: the run's zenoh router, a small process of its own (docs/zenoh.md).
+
+Router mode from Python (no zenohd binary), multicast and gossip scouting off,
+``scouting/delay`` 0, optionally user/password authentication with the access control of
+:mod:`shoal.world.acl`.  No logic runs in its session: a slow consumer inside the router's own
+session would stall routing for every client (ZENOH-NOTES.md).
+
+Prints ``router ready <endpoint>`` (flushed) once listening; serves until SIGTERM/SIGINT,
+then closes and exits 0.  Exit 2: bad arguments or endpoint; exit 3: cannot listen.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import selectors
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+from shoal.world import acl
+
+from shoal import zconf
+
+EXIT_USAGE, EXIT_LISTEN = 2, 3
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--listen", "-l", action="append", default=None, metavar="ENDPOINT",
+                        help=f"endpoint to listen on (default {zconf.DEFAULT_ENDPOINT})")
+    parser.add_argument("--run", default=None, help="run name (the ACL's key prefix)")
+    parser.add_argument("--count", type=int, default=None, help="number of vehicles (ACL)")
+    auth = parser.add_mutually_exclusive_group()
+    auth.add_argument("--auth-dir", default=None, metavar="DIR",
+                      help=f"directory holding {acl.DICTIONARY} (user:password lines): "
+                           "enables authentication and per-vehicle access control")
+    auth.add_argument("--no-auth", action="store_true",
+                      help="an open router: no authentication, no access control")
+
+
+def _check_endpoint(ep: str) -> str | None:
+    proto, sep, addr = ep.partition("/")
+    if not sep or proto not in ("tcp", "udp", "tls", "quic", "unixsock-stream", "ws"):
+        return f"endpoint {ep!r} is not <proto>/<address> (e.g. tcp/127.0.0.1:7447)"
+    if proto in ("tcp", "udp", "tls", "quic", "ws"):
+        host, colon, port = addr.partition("?")[0].rpartition(":")
+        if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+            return f"endpoint {ep!r} needs host:port with a port in 1..65535"
+    return None
+
+
+def build_config(zenoh_config_cls, args: argparse.Namespace):
+    """The router's ``zenoh.Config`` (class passed in) from parsed arguments."""
+    settings = acl.router_config(args.run, args.count, args.listen, args.auth_dir)
+    conf = zenoh_config_cls()
+    for path, value in settings.items():
+        conf.insert_json5(path, json.dumps(value))
+    return conf
+
+
+def _stop_flag() -> threading.Event:
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def main(args: argparse.Namespace) -> int:
+    args.listen = args.listen or [zconf.DEFAULT_ENDPOINT]
+    for ep in args.listen:
+        problem = _check_endpoint(ep)
+        if problem:
+            print(f"shoal router: {problem}", file=sys.stderr)
+            return EXIT_USAGE
+    if args.auth_dir is not None and (not args.run or args.count is None or args.count < 1):
+        print("shoal router: --auth-dir needs --run RUN and --count N (N >= 1)", file=sys.stderr)
+        return EXIT_USAGE
+    if args.auth_dir is None:
+        print("shoal router: no --auth-dir: running WITHOUT access control", file=sys.stderr)
+    stop = _stop_flag()
+    import zenoh
+
+    try:
+        conf = build_config(zenoh.Config, args)
+    except (ValueError, OSError, zenoh.ZError) as e:
+        print(f"shoal router: bad configuration: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    try:
+        session = zenoh.open(conf)
+    except zenoh.ZError as e:
+        print(f"shoal router: cannot listen on {', '.join(args.listen)}: {e}", file=sys.stderr)
+        return EXIT_LISTEN
+    try:
+        print(f"router ready {' '.join(args.listen)}", flush=True)
+        while not stop.wait(0.5):
+            pass
+    finally:
+        session.close()
+    return 0
+
+
+def spawn(listen: str, *, run: str | None = None, count: int | None = None,
+          auth_dir: str | os.PathLike | None = None, timeout: float = 10.0,
+          python: str = sys.executable) -> subprocess.Popen:
+    """Start ``shoal router`` as a child process and return it once it printed ``router
+    ready``.  Raises RuntimeError (with its stderr) if it exits or is not ready in time; the
+    child is then already terminated.  The caller terminates it (SIGTERM) when done."""
+    cmd = [python, "-m", "shoal.launch.cli", "router", "--listen", listen]
+    if auth_dir is not None:
+        cmd += ["--run", str(run), "--count", str(count), "--auth-dir", str(auth_dir)]
+    else:
+        cmd += ["--no-auth"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    deadline = time.monotonic() + timeout
+    try:
+        while (left := deadline - time.monotonic()) > 0:
+            if not sel.select(left):
+                continue
+            line = proc.stdout.readline()
+            if line.startswith("router ready"):
+                return proc
+            if not line:  # EOF: it is exiting
+                break
+    finally:
+        sel.close()
+    proc.kill()
+    _, err = proc.communicate(timeout=5)
+    raise RuntimeError(f"router on {listen} not ready (exit {proc.returncode}): {err.strip()}")
