@@ -111,6 +111,18 @@ def _errors(s, final, ord_of, parents, axis) -> tuple[dict, list[dict]]:
             "max_rel_angle_error": float(fe.max_rel_angle_error)}, per_child
 
 
+def live_errors(s: sc.Scenario, state: RunState) -> tuple[float, float] | None:
+    """Current Table-1 maxima from the latest truth and the plan the vehicles report."""
+    if state.latest_truth is None or not state.initial:
+        return None
+    ord_of, _, axis, members, _ = plan_in_world(state, state.initial, state.final_epoch())
+    if not ord_of or axis is None:
+        return None
+    final = {int(p.id): (p.x, p.y, p.heading_deg) for p in state.latest_truth.poses}
+    err, _ = _errors(s, final, ord_of, parent_ords(s, len(members) or len(ord_of)), axis)
+    return err["max_rel_distance_error"], err["max_rel_angle_error"]
+
+
 def traffic(world_report: dict | None) -> dict:
     """The channel's accounting from ``world.json`` (whatever the world's report calls it)."""
     if not world_report:
@@ -148,7 +160,7 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
     final = final_poses(state, initial)
     epoch = state.final_epoch()
     ord_of, slot_world, axis, members, _ = plan_in_world(state, initial, epoch)
-    parents = parent_ords(s, len(ord_of)) if ord_of else ()
+    parents = parent_ords(s, len(members) or len(ord_of)) if ord_of else ()
     vid_of_ord = {o: v for v, o in ord_of.items()}
     err, per_child = _errors(s, final, ord_of, parents, axis)
     tracks = {VehicleId(v): state.track_array(v)[:, 1:3] for v in state.tracks}

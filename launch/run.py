@@ -1,0 +1,481 @@
+"""``shoal run SCENARIO``: launch a real swarm, record it, measure it, stop everything.
+
+Sequence (docs/run.md): validate the scenario (exit 2 on a bad key or an Assumption-1
+violation) -> write ``DIR/scenario.json`` and the router's credentials -> router (wait for
+``router ready``) -> the launcher's own session (recorder + control, user ``launcher``) ->
+world (wait for liveliness ``alive/world``) -> one process per vehicle, staggered (wait for
+every ``alive/agent/<id>``, naming who did not come up) -> ``Ctl(start)`` -> record until
+the formation is complete or ``run.max_sim_s`` -> ``Ctl(stop)``, SIGTERM agents, world,
+router (SIGKILL stragglers) -> ``run.mcap``, ``summary.json``, ``trajectories.png`` and the
+Table-1 table.
+
+Exit codes: 0 formation complete and every process exited 0; 1 a failure (startup timeout,
+a required process died, a process exited non-zero); 2 bad input; 3 the formation was not
+complete by ``run.max_sim_s``; 130 interrupted (Ctrl-C / SIGTERM).  No child outlives the
+launcher: each leads its own process group and every exit path goes through the
+supervisor's shutdown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import signal
+import socket
+import sys
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+from shoal import keys, wire, zconf
+from shoal import scenario as sc
+
+from . import scenarios
+from .progress import Progress, format_line
+from .state import RunState
+from .supervisor import ProcSpec, Supervisor, SupervisorError, describe_exit
+
+EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+SECRET = "<secret>"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", metavar="SCENARIO",
+                   help="a scenario file (.toml / .json) or a shipped name, e.g. paper-blender-6")
+    p.add_argument("--out", default=None, metavar="DIR",
+                   help="run directory (default runs/<name>-<seed>)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a scenario key (repeatable), e.g. --set pattern.d_e=3.0")
+    p.add_argument("--seed", type=int, default=None, help="override the scenario seed")
+    p.add_argument("--rtf", type=float, default=None, help="override run.rtf (real-time factor)")
+    p.add_argument("--dry-run", action="store_true",
+                   help="print the launch plan (every process and its command line) and exit")
+    p.add_argument("--video", action="store_true", help="also write replay.mp4")
+    p.add_argument("--port", type=int, default=None,
+                   help="router TCP port on 127.0.0.1 (default: a free port)")
+    p.add_argument("--no-acl", action="store_true",
+                   help="run the router without authentication and access control")
+    p.add_argument("--ready-timeout", type=float, default=None, metavar="S",
+                   help="seconds to wait for each stage to come up (default 20 + 0.5 s/vehicle)")
+    p.add_argument("--stagger", type=float, default=0.05, metavar="S",
+                   help="wall seconds between two vehicle process starts (default 0.05)")
+    p.add_argument("--stall-timeout", type=float, default=30.0, metavar="S",
+                   help="fail if the world clock does not advance for this long (default 30)")
+    p.add_argument("--progress", choices=["auto", "always", "never"], default="auto",
+                   help="redraw a progress line (default: only on a terminal)")
+
+
+# ------------------------------------------------------------------------ the plan
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def run_name(s: sc.Scenario) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", f"{s.name}-{s.seed}")
+
+
+def _shoal(*argv: str) -> tuple[str, ...]:
+    return (sys.executable, "-m", "shoal.launch.cli", *argv)
+
+
+def _auth(user: str, creds: dict[str, str] | None) -> tuple[str, ...]:
+    if creds is None:
+        return ()
+    return ("--user", user, "--password", creds.get(user, SECRET))
+
+
+def plan(s: sc.Scenario, out: Path, port: int, run: str,
+         creds: dict[str, str] | None) -> list[ProcSpec]:
+    """Every process of the run with its command line (``creds`` None: no access control)."""
+    endpoint = f"tcp/127.0.0.1:{port}"
+    scen = str(out / "scenario.json")
+    auth = ("--auth-dir", str(out / "auth")) if creds is not None else ("--no-auth",)
+    specs = [ProcSpec("router", _shoal("router", "--listen", endpoint, "--run", run,
+                                       "--count", str(s.swarm.count), *auth)),
+             ProcSpec("world", _shoal("world", "--scenario", scen, "--run", run,
+                                      "--connect", endpoint, *_auth("world", creds),
+                                      "--out", str(out)))]
+    for i in range(1, s.swarm.count + 1):
+        specs.append(ProcSpec(f"agent-{i}", _shoal(
+            "agent", "--id", str(i), "--scenario", scen, "--run", run, "--connect", endpoint,
+            *_auth(f"vehicle{i}", creds)), required=False))
+    return specs
+
+
+def redact(argv) -> list[str]:
+    out = list(argv)
+    for i, a in enumerate(out[:-1]):
+        if a == "--password":
+            out[i + 1] = SECRET
+    return out
+
+
+def format_plan(s: sc.Scenario, specs: list[ProcSpec], out: Path, run: str, port: int,
+                acl: bool) -> str:
+    lines = [f"scenario {s.name} (seed {s.seed}, {s.swarm.count} vehicles, rtf {s.run.rtf:g}, "
+             f"max_sim_s {s.run.max_sim_s:g}), run '{run}', out {out}, "
+             f"router tcp/127.0.0.1:{port}, access control {'on' if acl else 'off'}"]
+    for spec in specs:
+        lines.append(f"{spec.name}: {' '.join(redact(spec.argv))}")
+    lines.append(f"recorder (in the launcher, user launcher): subscribe {keys.everything(run)} "
+                 f"-> {out / 'run.mcap'}")
+    return "\n".join(lines)
+
+
+# ------------------------------------------------------------------------ the run
+class Interrupt:
+    """SIGINT / SIGTERM to the launcher set a flag; the loops check it."""
+
+    def __init__(self):
+        self.signal: str | None = None
+        self._old = {}
+
+    def __enter__(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, _frame):
+        self.signal = signal.Signals(signum).name
+
+    def __exit__(self, *exc):
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+    def __call__(self) -> bool:
+        return self.signal is not None
+
+
+class Launch:
+    """One run: processes, the launcher's zenoh session, the recorder, the state."""
+
+    def __init__(self, args, s: sc.Scenario, out: Path, port: int, run: str, acl: bool):
+        self.args, self.s, self.out, self.port, self.run = args, s, out, port, run
+        self.acl = acl
+        self.endpoint = f"tcp/127.0.0.1:{port}"
+        self.state = RunState(run, s.swarm.count)
+        self.sup = Supervisor(out / "logs")
+        n = s.swarm.count
+        self.ready_timeout = args.ready_timeout or (20.0 + 0.5 * n)
+        tty = {"auto": None, "always": True, "never": False}[args.progress]
+        self.progress = Progress(sys.stdout, tty)
+        self.interrupted = Interrupt()
+        self.recorder = None
+        self.session = None
+        self.subs = []
+        self.raw_drops = 0
+        self.failure: str | None = None
+        self.end_reason = ""
+        self.t_started_wall: float | None = None
+        self.t_stopped_wall: float | None = None
+
+    # ------------------------------------------------------------- zenoh plumbing
+    def open_session(self, creds) -> None:
+        import zenoh
+
+        from .recorder import Recorder
+
+        ns = SimpleNamespace(mode="client", connect=[self.endpoint], listen=None, config=None,
+                             user="launcher" if creds else None,
+                             password=creds["launcher"] if creds else None,
+                             connect_timeout_ms=5000)
+        self.session = zenoh.open(zconf.build(zenoh.Config, ns))
+        self.recorder = Recorder(self.out / "run.mcap", {
+            "run": self.run, "scenario": self.s.name, "seed": self.s.seed})
+        self.bus = self.session.declare_subscriber(
+            keys.everything(self.run), zenoh.handlers.FifoChannel(1 << 20))
+        self.live = self.session.liveliness().declare_subscriber(
+            keys.alive(self.run, "**"), zenoh.handlers.FifoChannel(4096), history=True)
+        self.token = self.session.liveliness().declare_token(keys.alive(self.run, "recorder"))
+        self._put_kind = zenoh.SampleKind.PUT
+        self._block = zenoh.CongestionControl.BLOCK
+
+    def ctl(self, cmd: str) -> None:
+        self.session.put(keys.ctl(self.run), wire.encode(wire.Ctl(cmd=cmd)),
+                         congestion_control=self._block)
+
+    def drain(self, limit: int = 5000) -> int:
+        """Move pending samples into the recorder and the state; returns how many."""
+        n = 0
+        while n < limit:
+            sample = self.live.try_recv()
+            if sample is None:
+                break
+            self.state.liveliness(str(sample.key_expr), sample.kind == self._put_kind)
+            n += 1
+        wall_ns = time.time_ns()
+        while n < limit:
+            sample = self.bus.try_recv()
+            if sample is None:
+                break
+            key = str(sample.key_expr)
+            msg = self.recorder.record_sample(key, sample.payload.to_bytes(), wall_ns)
+            if msg is not None:
+                self.state.feed(key, msg)
+            n += 1
+        return n
+
+    # ------------------------------------------------------------- stages
+    def wait_until(self, what: str, cond, timeout: float, watch: list) -> None:
+        """Drain until ``cond()``; fail naming ``what`` on timeout or a watched death."""
+        deadline = time.monotonic() + timeout
+        while not cond():
+            self.drain()
+            for child in watch:
+                if child.poll() is not None:
+                    raise SupervisorError(f"{child.name} exited while waiting for {what} "
+                                          f"({describe_exit(child.exit_code)})"
+                                          + (f": {child.tail()}" if child.tail() else ""))
+            if self.interrupted():
+                raise SupervisorError("interrupted")
+            if time.monotonic() > deadline:
+                raise SupervisorError(f"timed out after {timeout:g} s waiting for {what}")
+            time.sleep(0.01)
+
+    def start_processes(self, specs: list[ProcSpec], creds) -> None:
+        router = self.sup.start(specs[0])
+        self.sup.wait_for_line(router, "router ready", self.ready_timeout, self.interrupted)
+        self.open_session(creds)
+        world = self.sup.start(specs[1])
+        self.wait_until("the world's liveliness token (alive/world)",
+                        lambda: "world" in self.state.alive, self.ready_timeout, [router, world])
+        agents = []
+        for spec in specs[2:]:
+            agents.append(self.sup.start(spec))
+            self.drain()
+            if self.interrupted():
+                raise SupervisorError("interrupted")
+            time.sleep(self.args.stagger)
+        self.sup.pids_file(self.out / "pids.json")
+        want = {f"agent/{i}" for i in range(1, self.s.swarm.count + 1)}
+        try:
+            self.wait_until("the vehicles' liveliness tokens", lambda: want <= self.state.alive,
+                            self.ready_timeout, [router, world, *agents])
+        except SupervisorError as e:
+            missing = sorted(int(w.split("/")[1]) for w in want - self.state.alive)
+            if missing and "timed out" in str(e):
+                raise SupervisorError(
+                    f"vehicle process(es) {', '.join(map(str, missing))} did not come up "
+                    f"within {self.ready_timeout:g} s "
+                    + "; ".join(f"agent-{i}: {self.sup.get(f'agent-{i}').tail(2)}"
+                                for i in missing[:3] if self.sup.get(f"agent-{i}").tail(2))
+                ) from None
+            raise
+
+    def supervise(self) -> None:
+        """The main loop: record, draw progress, check ends and deaths."""
+        router, world = self.sup.get("router"), self.sup.get("world")
+        self.ctl("start")
+        self.t_started_wall = last_progress_wall = time.monotonic()
+        last_start_sent, last_t = self.t_started_wall, -1.0
+        reported_dead: set[str] = set()
+        while True:
+            n = self.drain()
+            now = time.monotonic()
+            if self.state.t > last_t:
+                last_t, last_progress_wall = self.state.t, now
+            elif self.state.steps == 0 and now - last_start_sent > 1.0:
+                self.ctl("start")  # the world may have missed it; start is idempotent
+                last_start_sent = now
+            if self.state.complete():
+                self.end_reason = "formation complete"
+                return
+            if self.state.t >= self.s.run.max_sim_s:
+                self.end_reason = f"max_sim_s ({self.s.run.max_sim_s:g} s) reached"
+                return
+            if self.interrupted():
+                self.end_reason = f"interrupted ({self.interrupted.signal})"
+                return
+            for child in (router, world):
+                if child.poll() is not None:
+                    if child is world and child.exit_code == 0 and \
+                            self.state.t >= 0.99 * self.s.run.max_sim_s:
+                        self.end_reason = "world reached max_sim_s"
+                        return
+                    self.failure = (f"{child.name} died unexpectedly "
+                                    f"({describe_exit(child.exit_code)}) at t={self.state.t:.1f} s"
+                                    + (f": {child.tail()}" if child.tail() else ""))
+                    self.end_reason = "failure"
+                    return
+            for child in self.sup.children:
+                if child.name.startswith("agent-") and child.poll() is not None \
+                        and child.name not in reported_dead:
+                    reported_dead.add(child.name)
+                    self.progress.message(f"warning: {child.name} exited "
+                                          f"({describe_exit(child.exit_code)}) at "
+                                          f"t={self.state.t:.1f} s")
+            if now - last_progress_wall > self.args.stall_timeout:
+                self.failure = (f"the world clock did not advance for "
+                                f"{self.args.stall_timeout:g} s (stuck at t={self.state.t:.1f})")
+                self.end_reason = "failure"
+                return
+            if self.progress.due(now):
+                self.progress.draw(now, self.progress_line(now))
+            if n == 0:
+                time.sleep(0.005)
+
+    def progress_line(self, wall: float) -> str:
+        from .summary import live_errors
+
+        try:
+            err = live_errors(self.s, self.state)
+        except Exception:  # a half-formed plan mid-run must never stop the run
+            err = None
+        return format_line(self.state.t, self.progress.rtf(wall, self.state.t),
+                           dict(self.state.phase_counts()), err, self.s.swarm.count)
+
+    def stop_all(self) -> None:
+        """Ctl(stop), then SIGTERM agents, world, router; drain what they send on the way."""
+        self.t_stopped_wall = time.monotonic()
+        if self.session is not None:
+            try:
+                self.ctl("stop")
+            except Exception as e:  # the router may be gone already
+                self.progress.message(f"warning: could not send stop: {e}")
+        agents = [c for c in self.sup.children if c.name.startswith("agent-")]
+        self.sup.stop(agents, timeout=10.0)
+        self._drain_for(0.3)
+        self.sup.stop([c for c in self.sup.children if c.name == "world"], timeout=15.0)
+        self._drain_for(0.3)
+        self.close_session()
+        self.sup.shutdown(timeout=5.0)
+
+    def _drain_for(self, seconds: float) -> None:
+        if self.session is None:
+            return
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if self.drain() == 0:
+                time.sleep(0.01)
+
+    def close_session(self) -> None:
+        if self.session is not None:
+            for closer in (self.token.undeclare, self.bus.undeclare, self.live.undeclare,
+                           self.session.close):
+                try:
+                    closer()
+                except Exception:
+                    pass
+            self.session = None
+        if self.recorder is not None:
+            self.recorder.close()
+
+
+def _check_exits(records: list[dict]) -> list[str]:
+    return [f"{r['name']} (pid {r['pid']}): {describe_exit(r['exit_code'])}"
+            for r in records if r["exit_code"] != 0]
+
+
+def finish(launch: Launch, wall0: float, converged: bool) -> dict | None:
+    """Write summary.json, trajectories.png (and replay.mp4); print the table."""
+    from . import report
+    from . import summary as sm
+
+    world_json = launch.out / "world.json"
+    world_report = None
+    if world_json.exists():
+        try:
+            world_report = json.loads(world_json.read_text())
+        except (OSError, json.JSONDecodeError) as e:
+            launch.progress.message(f"warning: cannot read {world_json}: {e}")
+    t0 = launch.t_started_wall or time.monotonic()
+    run_wall = (launch.t_stopped_wall or time.monotonic()) - t0
+    summary = sm.build(launch.s, launch.state, world_report=world_report,
+                       processes=launch.sup.records(), wall_s=time.monotonic() - wall0,
+                       run_wall_s=run_wall, converged=converged, end_reason=launch.end_reason,
+                       extra={"run": launch.run, "failure": launch.failure,
+                              "recorder": {"messages": launch.recorder.count,
+                                           "raw": launch.recorder.raw_count}
+                              if launch.recorder else None})
+    sm.write(launch.out / "summary.json", summary)
+    report.render_trajectories(summary, launch.state, launch.out / "trajectories.png")
+    if launch.args.video:
+        from . import video
+
+        try:
+            video.write(launch.out / "replay.mp4", summary, launch.state)
+        except ValueError as e:
+            launch.progress.message(f"warning: no video: {e}")
+    print(report.table(summary))
+    return summary
+
+
+def execute(args, s: sc.Scenario, out: Path) -> int:
+    from shoal.world import acl
+
+    wall0 = time.monotonic()
+    port = args.port or free_port()
+    run = run_name(s)
+    out.mkdir(parents=True, exist_ok=True)
+    scenarios.write_resolved(out, s)
+    creds = None
+    if not args.no_acl:
+        creds = acl.make_credentials(s.swarm.count)
+        acl.write_auth_dir(out / "auth", creds)
+    specs = plan(s, out, port, run, creds)
+    launch = Launch(args, s, out, port, run, acl=creds is not None)
+    code = EXIT_OK
+    with launch.interrupted:
+        try:
+            launch.start_processes(specs, creds)
+            launch.progress.message(
+                f"{s.name}: router, world and {s.swarm.count} vehicle processes up "
+                f"({time.monotonic() - wall0:.1f} s); recording to {out / 'run.mcap'}")
+            launch.supervise()
+        except SupervisorError as e:
+            launch.failure = str(e)
+            launch.end_reason = "interrupted" if launch.interrupted() else "failure"
+        except Exception as e:  # anything else: still shut everything down, then report
+            launch.failure = f"{type(e).__name__}: {e}"
+            launch.end_reason = "failure"
+        finally:
+            launch.progress.close()
+            launch.stop_all()
+    converged = launch.state.complete() and launch.end_reason == "formation complete"
+    summary = None
+    try:
+        summary = finish(launch, wall0, converged)
+    except Exception as e:
+        print(f"error: could not write the run's outputs: {type(e).__name__}: {e}",
+              file=sys.stderr)
+        code = EXIT_FAIL
+    bad = _check_exits(launch.sup.records())
+    if launch.interrupted():
+        print(f"interrupted ({launch.interrupted.signal}); every process stopped",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if launch.failure:
+        print(f"error: {launch.failure}", file=sys.stderr)
+        code = EXIT_FAIL
+    if bad:
+        print("error: processes that did not exit cleanly: " + "; ".join(bad), file=sys.stderr)
+        code = EXIT_FAIL
+    if code == EXIT_OK and not converged:
+        print(f"formation not complete: {launch.end_reason}", file=sys.stderr)
+        code = EXIT_NOT_CONVERGED
+    if summary is not None:
+        print(f"outputs in {out}: summary.json, run.mcap, trajectories.png"
+              + (", replay.mp4" if args.video else ""))
+    return code
+
+
+def main(args) -> int:
+    from shoal.spawn import SpawnError
+
+    try:
+        s, _source = scenarios.load(args.scenario, args.set, args.seed, args.rtf)
+        scenarios.check_spawn(s)
+    except (sc.ScenarioError, SpawnError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    out = Path(args.out) if args.out else Path("runs") / run_name(s)
+    if args.dry_run:
+        port = args.port or free_port()
+        creds = None if args.no_acl else {}
+        print(format_plan(s, plan(s, out, port, run_name(s), creds), out, run_name(s), port,
+                          acl=not args.no_acl))
+        return EXIT_OK
+    return execute(args, s, out)
