@@ -10,13 +10,13 @@ portions highlighted (green dashed, star where the vehicle was hampered: yellow 
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from . import recorder
-from . import summary as sm
 from .state import RunState
 
 LOOP_PHASES = ("adwcc", "consensus")
@@ -169,7 +169,7 @@ def render_trajectories(summary: dict, state: RunState | None, path: Path) -> Pa
 # ------------------------------------------------------------------------ command
 def render_dir(directory: Path, video: bool = False) -> tuple[dict, RunState | None]:
     """Render the pictures of a run directory; return (summary, replayed state or None)."""
-    summary = sm.read(directory / "summary.json")
+    summary = json.loads((directory / "summary.json").read_text())
     mcap_path = directory / "run.mcap"
     state = None
     if mcap_path.exists():

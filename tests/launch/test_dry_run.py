@@ -1,0 +1,72 @@
+"""``shoal run --dry-run`` prints every process with a command line its subcommand accepts."""
+
+import importlib
+import shlex
+import subprocess
+import sys
+
+import pytest
+from shoal.launch import cli
+
+SHOAL = (sys.executable, "-m", "shoal.launch.cli")
+
+
+def dry_run(*argv):
+    r = subprocess.run([*SHOAL, "run", *argv, "--dry-run"], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    procs = {}
+    for line in r.stdout.splitlines()[1:]:
+        name, _, cmd = line.partition(": ")
+        procs[name] = cmd
+    return r.stdout, procs
+
+
+@pytest.mark.parametrize("name,count", [("paper-blender-6", 6), ("swarm-21", 21)])
+def test_dry_run_lists_router_world_agents_and_recorder(name, count, tmp_path):
+    out, procs = dry_run(name, "--port", "7555", "--out", str(tmp_path / "r"))
+    agents = sorted(int(k.split("-")[1]) for k in procs if k.startswith("agent-"))
+    assert agents == list(range(1, count + 1))
+    assert {"router", "world"} <= set(procs)
+    assert any(k.startswith("recorder") for k in procs)
+    ep = "tcp/127.0.0.1:7555"
+    assert f"--listen {ep}" in procs["router"] and "--auth-dir" in procs["router"]
+    for i in agents:
+        argv = shlex.split(procs[f"agent-{i}"])
+        assert argv[argv.index("--id") + 1] == str(i)
+        assert argv[argv.index("--connect") + 1] == ep
+        assert argv[argv.index("--user") + 1] == f"vehicle{i}"
+        assert argv[argv.index("--scenario") + 1] == str(tmp_path / "r" / "scenario.json")
+    assert "--user world" in procs["world"]
+    # a dry run starts nothing and writes nothing
+    assert not (tmp_path / "r").exists()
+
+
+def test_dry_run_no_acl_has_no_credentials():
+    out, procs = dry_run("paper-blender-6", "--no-acl")
+    assert "--no-auth" in procs["router"]
+    assert all("--user" not in cmd and "--password" not in cmd for cmd in procs.values())
+
+
+def test_dry_run_defaults_out_and_overrides():
+    out, procs = dry_run("paper-blender-6", "--seed", "4", "--rtf", "40")
+    assert "out runs/paper-blender-6-4" in out.splitlines()[0]
+    assert "rtf 40" in out.splitlines()[0]
+
+
+@pytest.mark.parametrize("sub,module", [("router", "shoal.world.router"),
+                                        ("world", "shoal.world.process"),
+                                        ("agent", "shoal.agents.process")])
+def test_planned_command_lines_parse(sub, module):
+    """Each planned command line is accepted by the real subcommand's argument parser."""
+    try:
+        importlib.import_module(module)
+    except ModuleNotFoundError:
+        pytest.skip(f"{module} not built yet")
+    _, procs = dry_run("paper-blender-6")
+    lines = [cmd for name, cmd in procs.items() if name == sub or name.startswith(sub + "-")]
+    assert lines
+    for cmd in lines:
+        argv = shlex.split(cmd)[3:]  # drop python -m shoal.launch.cli
+        args = cli.build_parser(sub).parse_args(argv)
+        assert args.command == sub
