@@ -58,13 +58,13 @@ class Synthetic:
         self.ids = list(range(1, n + 1))
         perm = rng.permutation(n)  # ord of vehicle i = perm[i-1]
         self.ord_of = {v: int(perm[v - 1]) for v in self.ids}
-        self.start = {v: (*(slots_world[self.ord_of[v]] + rng.uniform(-6, 6, 2)),
+        self.start = {v: (*map(float, slots_world[self.ord_of[v]] + rng.uniform(-6, 6, 2)),
                           float(rng.uniform(0, 360))) for v in self.ids}
-        self.final = {v: (*(slots_world[self.ord_of[v]] + rng.uniform(-noise, noise, 2)),
+        self.final = {v: (*map(float, slots_world[self.ord_of[v]] + rng.uniform(-noise, noise, 2)),
                           float(rng.uniform(0, 360))) for v in self.ids}
         anchor = np.array(self.start[1][:2])
         self.slot_world = {v: slots_world[self.ord_of[v]] for v in self.ids}
-        self.slot_common = {v: tuple(self.slot_world[v] - anchor) for v in self.ids}
+        self.slot_common = {v: tuple(map(float, self.slot_world[v] - anchor)) for v in self.ids}
         self.arrive_t = {v: 60.0 + 3 * v for v in self.ids}
         self.msgs = self._messages()
 
