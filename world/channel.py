@@ -99,6 +99,7 @@ class AcousticChannel:
         if len(set(self.ids)) != len(self.ids) or any(i <= 0 for i in self.ids):
             raise ValueError(f"vehicle ids must be distinct and >= 1: {list(ids)}")
         self._idset = frozenset(self.ids)
+        self._others: dict[VehicleId, tuple[VehicleId, ...]] = {}  # broadcast receivers
         self._pids = itertools.count()
         self._seq = itertools.count()  # tie-breaker for heaps: deterministic FIFO order
         self._now = 0.0
@@ -140,7 +141,7 @@ class AcousticChannel:
         if src not in self._idset or (dst != BROADCAST and (dst not in self._idset or dst == src)):
             self._drop_now(pid, src, (dst,), now, "invalid")
             return pid
-        receivers = tuple(i for i in self.ids if i != src) if dst == BROADCAST else (dst,)
+        receivers = self._broadcast_receivers(src) if dst == BROADCAST else (dst,)
         self.packets_sent += len(receivers)
         if len(payload) > self.cfg.max_packet_bytes:
             self._record(pid, src, receivers, now, "oversize")
@@ -161,16 +162,20 @@ class AcousticChannel:
         """Every delivery (and duplicate copy) due by ``now``, in arrival order."""
         self._advance(now, positions)
         out: list[Delivery] = []
+        firsts: list[Delivery] = []
         arrivals = self._arrivals
         while arrivals and arrivals[0][0] <= now:
             _, _, d, dup = heapq.heappop(arrivals)
             if dup:
                 self.duplicates += 1
             else:
-                self.packets_delivered += 1
-                self._in_flight -= 1
-                self._fate(d.pid, d.src, d.dst, d.t, 0)
+                firsts.append(d)
             out.append(d)
+        if firsts:
+            self.packets_delivered += len(firsts)
+            self._in_flight -= len(firsts)
+            self._fates([d.pid for d in firsts], [d.src for d in firsts],
+                        [d.dst for d in firsts], [d.t for d in firsts], 0)
         return out
 
     def set_partition(self, groups: Iterable[Iterable[int]], one_way: bool, until: float) -> None:
@@ -249,6 +254,12 @@ class AcousticChannel:
                 "reasons": np.array(self._names, dtype=object)}
 
     # ------------------------------------------------------------------ internals
+    def _broadcast_receivers(self, src: VehicleId) -> tuple[VehicleId, ...]:
+        rx = self._others.get(src)
+        if rx is None:
+            rx = self._others[src] = tuple(j for j in self.ids if j != src)
+        return rx
+
     def _schedule(self, now: float, pid: int, src: VehicleId, receivers, payload: bytes):
         start = max(now, self._modem_free[src])
         air = self.airtime(len(payload))
@@ -334,12 +345,13 @@ class AcousticChannel:
         if code is None:
             code = self._codes[reason] = len(self._names)
             self._names.append(reason)
-        for dst in dsts:
-            self._fate(pid, src, int(dst), t, code)
+        n = len(dsts)
+        self._fates([pid] * n, [int(src)] * n, [int(d) for d in dsts], [t] * n, code)
 
-    def _fate(self, pid: int, src: int, dst: int, t: float, code: int) -> None:
-        self._f_pid.append(pid)
-        self._f_src.append(int(src))
-        self._f_dst.append(dst)
-        self._f_t.append(t)
-        self._f_code.append(code)
+    def _fates(self, pids, srcs, dsts, ts, code: int) -> None:
+        """Append decided packets to the columnar fate table."""
+        self._f_pid.extend(pids)
+        self._f_src.extend(srcs)
+        self._f_dst.extend(dsts)
+        self._f_t.extend(ts)
+        self._f_code.extend([code] * len(pids))
