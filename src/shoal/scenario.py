@@ -88,6 +88,9 @@ class Strategy(_S):
     #: a peer silent for this long is declared lost (s of sim time)
     heartbeat_s: Pos = 10.0
     lost_after_s: Pos = 60.0
+    #: ADWCC beta (eq. 7): "paper" = x in metres as printed (steps stall beyond ~1.6 d_e);
+    #: "cosine" = x = |cos(e_ij, e_hat)|, scale-free (docs/adwcc.md); pass to adwcc.update
+    beta: Literal["paper", "cosine"] = "paper"
 
 
 class Run(_S):
