@@ -36,7 +36,7 @@ SUMMARY_VERSION = 1
 
 
 def _pose_list(p) -> list[float]:
-    return [round(float(p[0]), 4), round(float(p[1]), 4), round(float(p[2]), 3)]
+    return [float(p[0]), float(p[1]), float(p[2])]
 
 
 def initial_poses(s: sc.Scenario, state: RunState) -> dict[int, tuple[float, float, float]]:
@@ -48,7 +48,12 @@ def initial_poses(s: sc.Scenario, state: RunState) -> dict[int, tuple[float, flo
     return {int(p.id): (p.x, p.y, p.heading_deg) for p in spawn.initial_poses(s)}
 
 
-def final_poses(state: RunState, initial: dict) -> dict[int, tuple[float, float, float]]:
+def final_poses(state: RunState, initial: dict,
+                world_report: dict | None = None) -> dict[int, tuple[float, float, float]]:
+    """Final truth poses: the world's own last poses (world.json), else the last truth sample."""
+    rows = (world_report or {}).get("final")
+    if rows:
+        return {int(r[0]): (float(r[1]), float(r[2]), float(r[3])) for r in rows}
     if state.latest_truth is None:
         return dict(initial)
     return {int(p.id): (p.x, p.y, p.heading_deg) for p in state.latest_truth.poses}
@@ -157,7 +162,7 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
           extra: dict | None = None) -> dict:
     """The summary dict (JSON-able)."""
     initial = initial_poses(s, state)
-    final = final_poses(state, initial)
+    final = final_poses(state, initial, world_report)
     epoch = state.final_epoch()
     ord_of, slot_world, axis, members, _ = plan_in_world(state, initial, epoch)
     parents = parent_ords(s, len(members) or len(ord_of)) if ord_of else ()
@@ -180,13 +185,14 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
         vehicles.append({
             "id": vid, "ord": o,
             "parent_id": vid_of_ord.get(parent_ord) if parent_ord is not None else None,
-            "slot": [round(float(slot[0]), 4), round(float(slot[1]), 4)] if slot is not None
+            "slot": [float(slot[0]), float(slot[1])] if slot is not None
             else None,
             "start": _pose_list(initial[vid]) if vid in initial else None,
             "final": _pose_list(fin) if fin is not None else None,
             "slot_error_m": float(np.hypot(*(np.array(fin[:2]) - slot)))
             if slot is not None and fin is not None else None,
             "distance_m": dist.get(vid, 0.0),
+            "distance_world_m": (world_report or {}).get("distance_m", {}).get(str(vid)),
             "hampered": bool(log.hampered_ever) if log else False,
             "escapes": int(log.latest.escapes) if log and log.latest else 0,
             "loops": int(log.latest.loops) if log and log.latest else 0,
@@ -238,7 +244,8 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
         "messages": dict(state.by_kind),
     }
     if world_report is not None:
-        out["world"] = {k: world_report[k] for k in ("rtf_achieved", "wall_s", "drops", "contacts")
+        out["world"] = {k: world_report[k] for k in ("rtf_achieved", "wall_s", "sim_s", "stop_reason", "drops",
+                                                  "max_hull_contact_speed", "camera", "accepted")
                         if k in world_report}
     if extra:
         out.update(extra)
