@@ -1,0 +1,197 @@
+"""The vehicles' firmware: motion primitives executed per hull (vectorised over the swarm).
+
+A ``Cmd`` with a motion action replaces the running primitive (camera ``Frame`` requests go
+to the camera, not here):
+
+* ``TurnTo(h)``: rotate at no more than the yaw-rate limit until the heading is within
+  :data:`TURN_TOL_DEG` of ``h`` -> ``done``.
+* ``Go(d, h)``: turn to ``h`` (no translation until within :data:`GO_TURN_TOL_DEG`), then
+  move at up to ``max_speed`` along ``h`` until the autopilot's OWN dead-reckoned distance
+  along the track (signed: drifting backwards counts against it) reaches ``d``: the speed
+  profile brakes toward the end and closes the last centimetres with a position loop, so
+  it stops on the dead-reckoned end (overshoot is corrected) -> ``done`` within
+  :data:`ARRIVED_M` and slower than :data:`SETTLED_MPS`, then holds there.  ``blocked``
+  when it keeps pushing into an obstacle, a wall or a hull for :data:`PUSH_BLOCK_S` (reason ``contact``), or when its
+  dead-reckoned progress over ``vehicle.blocked_after_s`` is below
+  :data:`MIN_PROGRESS_FRAC` of full speed (reason ``no-progress``).  A blocked hull holds.
+* ``Stop``: hold position -> ``stopped``.  Whenever a hull is not moving along a track
+  (idle, turning, done, blocked, stopped) it keeps station softly on the point where the
+  primitive started / ended (at most 0.1 m/s of correction), so a current or a push does
+  not carry it away.
+
+Headings are compass headings: the firmware steers by its compass, so a compass bias
+turns the true track by the bias (and, in the "physical" error model, by the hull's
+heading bias).  Compass white noise is taken as filtered out by the firmware.
+
+Movement error models (``[noise] move``):
+
+* ``paper`` — the paper's delta_move: for each ``Go`` a factor g ~ U(1 - move_frac,
+  1 + move_frac) is drawn and the dead-reckoning scale is 1/g, so the true distance
+  covered is g * d.
+* ``physical`` — per hull, drawn once: a dead-reckoning scale error ~ N(1, speed_scale_sd)
+  and a heading bias ~ N(0, heading_bias_deg) (heading_bias_deg read as the spread of the
+  per-hull bias; docs/world.md).
+
+The odometry in ``Sense`` is the same dead-reckoning sensor (same scale), so a vehicle
+cannot undo the movement error from its own odometry.
+"""
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from shoal import wire
+from shoal.scenario import Scenario
+
+IDLE, TURN, GO_TURN, GO_MOVE, HOLD = range(5)
+TURN_TOL_DEG = 0.5
+GO_TURN_TOL_DEG = 2.0
+#: a Go is done when within ARRIVED_M of its (dead-reckoned) end and slower than SETTLED_MPS
+ARRIVED_M = 0.01
+SETTLED_MPS = 0.02
+PUSH_BLOCK_S = 0.25
+MIN_PROGRESS_FRAC = 0.1
+#: the no-progress test is off in the last FINAL_APPROACH_M (the slow final approach)
+FINAL_APPROACH_M = 0.5
+#: speed profile of a Go: min(max_speed, sqrt(2 a |rem|) + 0.05, gain * |rem|)
+APPROACH_DECEL = 0.25
+APPROACH_GAIN = 1.5
+
+
+def wrap_pi(a):
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+class Autopilots:
+    """One autopilot per hull; index k is vehicle ``ids[k]``."""
+
+    def __init__(self, s: Scenario, ids: Sequence[int], rngs: Sequence[np.random.Generator],
+                 headings_rad: np.ndarray, positions: np.ndarray):
+        n = len(ids)
+        self.ids = list(ids)
+        self.rngs = list(rngs)
+        self.vmax = s.vehicle.max_speed
+        self.wmax = math.radians(s.vehicle.yaw_rate_deg_s)
+        self.dt = s.world.dt
+        self.blocked_after = s.vehicle.blocked_after_s
+        self.noise = s.noise
+        self.mode = np.full(n, IDLE)
+        self.seq = np.zeros(n, dtype=np.int64)
+        self.state = ["idle"] * n
+        self.reason = [""] * n
+        self.target = np.array(headings_rad, dtype=float)  # compass heading (rad)
+        self.goal = np.zeros(n)            # Go distance (dead-reckoned m)
+        self.travelled = np.zeros(n)       # dead-reckoned m of the current primitive
+        self.push_t = np.zeros(n)
+        self.ref_t = np.zeros(n)
+        self.ref_travel = np.zeros(n)
+        self.hold_xy = np.array(positions, dtype=float).reshape(n, 2)
+        if s.noise.move == "physical":
+            self.scale = np.array([1.0 + r.normal(0.0, s.noise.speed_scale_sd)
+                                   for r in self.rngs])
+            self.heading_bias = np.radians([r.normal(0.0, 1.0) * s.noise.heading_bias_deg
+                                            for r in self.rngs])
+        else:
+            self.scale = np.ones(n)
+            self.heading_bias = np.zeros(n)
+        self.changed: set[int] = set()
+
+    # ------------------------------------------------------------------ commands
+    def command(self, k: int, seq: int, action, now: float, pos: np.ndarray) -> None:
+        """Start primitive ``action`` (TurnTo | Go | Stop) number ``seq`` on hull k."""
+        self.seq[k] = seq
+        self.travelled[k] = 0.0
+        self.push_t[k] = 0.0
+        self.reason[k] = ""
+        self.hold_xy[k] = pos
+        if isinstance(action, wire.Stop):
+            self.mode[k], self.state[k] = HOLD, "stopped"
+        elif isinstance(action, wire.TurnTo):
+            self.target[k] = math.radians(action.heading_deg)
+            self.mode[k], self.state[k] = TURN, "running"
+        elif isinstance(action, wire.Go):
+            self.target[k] = math.radians(action.heading_deg)
+            self.goal[k] = action.distance_m
+            if self.noise.move == "paper":
+                g = self.rngs[k].uniform(1.0 - self.noise.move_frac, 1.0 + self.noise.move_frac)
+                self.scale[k] = 1.0 / g
+            self.mode[k], self.state[k] = GO_TURN, "running"
+        else:  # pragma: no cover - the world filters actions
+            raise TypeError(f"not a motion primitive: {action!r}")
+        self.changed.add(k)
+
+    def status(self, k: int) -> wire.Autopilot:
+        return wire.Autopilot(seq=int(self.seq[k]), state=self.state[k],
+                              travelled_m=float(self.travelled[k]), reason=self.reason[k])
+
+    # ------------------------------------------------------------------ control
+    def true_target(self, compass_offset: np.ndarray) -> np.ndarray:
+        """World heading (rad) the firmware steers to, given each compass's bias (rad)."""
+        return self.target - compass_offset - self.heading_bias
+
+    def control(self, pos, angle, vel, compass_offset) -> tuple[np.ndarray, np.ndarray]:
+        """Commanded ground velocity (N, 2) and yaw rate (N,) for this step."""
+        goal_h = self.true_target(compass_offset)
+        err = wrap_pi(goal_h - angle)
+        turning = np.isin(self.mode, (TURN, GO_TURN, GO_MOVE))
+        w = np.where(turning, np.clip(err / self.dt, -self.wmax, self.wmax), 0.0)
+        v = np.zeros_like(vel)
+        moving = self.mode == GO_MOVE
+        if moving.any():
+            rem = self.remaining()
+            mag = np.minimum.reduce([np.full_like(rem, self.vmax),
+                                     np.sqrt(2 * APPROACH_DECEL * np.abs(rem)) + 0.05,
+                                     APPROACH_GAIN * np.abs(rem)])
+            d = np.stack([np.cos(goal_h), np.sin(goal_h)], axis=1)
+            v[moving] = ((np.sign(rem) * mag)[:, None] * d)[moving]
+        holding = ~moving
+        if holding.any():  # station keeping on the hold point (soft, within thrust)
+            pull = np.clip(0.5 * (self.hold_xy - pos), -0.1, 0.1)
+            v[holding] = pull[holding]
+        return v, w
+
+    def update(self, now: float, along: np.ndarray, pos, angle, vel, pushing,
+               compass_offset) -> None:
+        """After a physics step: dead reckoning (``along``: each hull's true displacement
+        along its track this step), done / blocked transitions."""
+        active = self.mode == GO_MOVE
+        self.travelled = np.where(active, self.travelled + self.scale * along, self.travelled)
+        err = np.abs(wrap_pi(self.true_target(compass_offset) - angle))
+        speed = np.linalg.norm(vel, axis=1)
+        for k in np.flatnonzero(self.mode == TURN):
+            if err[k] <= math.radians(TURN_TOL_DEG):
+                self._finish(k, HOLD, "done", pos)
+        for k in np.flatnonzero(self.mode == GO_TURN):
+            if err[k] <= math.radians(GO_TURN_TOL_DEG):
+                self.mode[k] = GO_MOVE
+                self.ref_t[k], self.ref_travel[k] = now, self.travelled[k]
+        move = self.mode == GO_MOVE
+        self.push_t = np.where(move & pushing, self.push_t + self.dt, 0.0)
+        rem = self.remaining()
+        for k in np.flatnonzero(move):
+            if abs(rem[k]) < ARRIVED_M and speed[k] < SETTLED_MPS:
+                self._finish(k, HOLD, "done", pos)
+            elif self.push_t[k] >= PUSH_BLOCK_S - 1e-9:
+                self._finish(k, HOLD, "blocked", pos, "contact")
+            elif now - self.ref_t[k] >= self.blocked_after:
+                gained = self.travelled[k] - self.ref_travel[k]
+                if gained < MIN_PROGRESS_FRAC * self.vmax * self.blocked_after and \
+                        abs(rem[k]) > FINAL_APPROACH_M:
+                    self._finish(k, HOLD, "blocked", pos, "no-progress")
+                self.ref_t[k], self.ref_travel[k] = now, self.travelled[k]
+
+    def remaining(self) -> np.ndarray:
+        """True distance left to go (signed) as the firmware believes it: its dead-reckoned
+        shortfall divided by its dead-reckoning scale."""
+        return (self.goal - self.travelled) / np.maximum(self.scale, 1e-6)
+
+    def _finish(self, k: int, mode: int, state: str, pos, reason: str = "") -> None:
+        self.mode[k], self.state[k], self.reason[k] = mode, state, reason
+        self.hold_xy[k] = pos[k]
+        self.changed.add(k)
+
+    def take_changed(self) -> list[int]:
+        out = sorted(self.changed)
+        self.changed.clear()
+        return out

@@ -1,0 +1,279 @@
+"""The hulls and the sea floor's rocks in pymunk (planar rigid bodies).
+
+* Each vehicle is a dynamic box body (``[vehicle] length_m x width_m``, ``mass_kg``) with
+  an infinite moment of inertia: its yaw is driven kinematically (the autopilot sets the
+  angular velocity within ``yaw_rate_deg_s``), collisions push it but never spin it.
+* Forces per step: thrust toward the autopilot's commanded ground velocity, and linear +
+  quadratic drag on the velocity relative to the water, in the body frame, with a larger
+  sway than surge coefficient (:data:`SWAY_DRAG_RATIO`, an assumption: a box is bluffer
+  side-on).  Maximum thrust equals the surge drag at ``max_speed``, so full thrust holds
+  exactly ``max_speed`` in still water.  The thrust is a vector in the body plane (the
+  CISCREA has vectored horizontal thrusters), so a hull can hold its track across a
+  current within its thrust.
+* Obstacles: static circles and polygons; a concave polygon is split into convex pieces with
+  ``pymunk.autogeometry.convex_decomposition``.  The arena is four static segments.
+* Contacts are read after each step from ``pymunk.batch``; for each hull pair / hull-rock
+  pair the relative speed at first contact is recorded (the safety check "no hull-hull
+  collision faster than a threshold"), and every hull's *pushing* flag says that it is in
+  contact with something in the direction it is trying to move (the autopilot's
+  "blocked").
+"""
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import pymunk
+import pymunk.autogeometry
+import pymunk.batch as pb
+
+from shoal.scenario import Scenario
+from shoal.wire import Pose
+
+#: sway drag coefficients relative to surge (assumption, docs/parameters.md)
+SWAY_DRAG_RATIO = 2.0
+#: velocity-loop time constant of the thrust controller (s)
+TAU_V = 0.3
+#: the largest pymunk substep (s)
+MAX_SUBSTEP = 0.05
+#: collision categories (shape filters)
+CAT_HULL, CAT_ROCK, CAT_WALL = 0b001, 0b010, 0b100
+#: collision types
+CT_HULL, CT_STATIC = 1, 2
+#: static partner index in contact records
+STATIC = -1
+
+
+def _rot(angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.cos(angle), np.sin(angle)
+
+
+class Physics:
+    """The pymunk space of one world.  Hull index k is vehicle ``ids[k]``."""
+
+    def __init__(self, s: Scenario, poses: Sequence[Pose]):
+        v = s.vehicle
+        self.ids = [int(p.id) for p in poses]
+        self.n = len(self.ids)
+        self.mass = v.mass_kg
+        self.vmax = v.max_speed
+        self.wmax = math.radians(v.yaw_rate_deg_s)
+        self.half = (0.5 * v.length_m, 0.5 * v.width_m)
+        self.drag_lin = np.array([v.drag_linear, v.drag_linear * SWAY_DRAG_RATIO])
+        self.drag_quad = np.array([v.drag_quadratic, v.drag_quadratic * SWAY_DRAG_RATIO])
+        self.thrust_max = v.drag_linear * v.max_speed + v.drag_quadratic * v.max_speed ** 2
+        self.current = np.asarray(s.world.current, dtype=float)
+        self.dt = s.world.dt
+        self.substeps = max(1, math.ceil(self.dt / MAX_SUBSTEP - 1e-9))
+        self.space = pymunk.Space()
+        self.space.iterations = 10
+        self.bodies: list[pymunk.Body] = []
+        self.shapes: list[pymunk.Shape] = []
+        for k, p in enumerate(poses):
+            body = pymunk.Body(v.mass_kg, math.inf)
+            body.position = (p.x, p.y)
+            body.angle = math.radians(p.heading_deg)
+            box = pymunk.Poly.create_box(body, (v.length_m, v.width_m))
+            box.collision_type = CT_HULL
+            box.friction, box.elasticity = 0.3, 0.1
+            box.filter = pymunk.ShapeFilter(group=k + 1, categories=CAT_HULL)
+            self.space.add(body, box)
+            self.bodies.append(body)
+            self.shapes.append(box)
+        self._body_index = {b.id: k for k, b in enumerate(self.bodies)}
+        self.rocks = self._add_obstacles(s)
+        self.walls = self._add_arena(s.world.arena)
+        self._buf, self._arb_buf = pb.Buffer(), pb.Buffer()
+        self._rec: np.ndarray | None = None
+        self._set_buf: pb.Buffer | None = None
+        self._fields_get = pb.BodyFields.BODY_ID | pb.BodyFields.POSITION | \
+            pb.BodyFields.ANGLE | pb.BodyFields.VELOCITY
+        self._fields_set = pb.BodyFields.FORCE | pb.BodyFields.ANGULAR_VELOCITY
+        self._lay_get = pb.get_body_layout(self._fields_get)
+        self._lay_set = pb.get_body_layout(self._fields_set)
+        self._arb_fields = pb.ArbiterFields.BODY_A_ID | pb.ArbiterFields.BODY_B_ID | \
+            pb.ArbiterFields.NORMAL | pb.ArbiterFields.IS_FIRST_CONTACT
+        self._lay_arb = pb.get_arbiter_layout(self._arb_fields)
+        self._static_id = self.space.static_body.id
+        #: hull pair (a, b) -> max relative speed at first contact; b = 0 for a rock / wall
+        self.contact_max: dict[tuple[int, int], float] = {}
+        #: contacts that began during the last step: (a, b, relative speed)
+        self.new_contacts: list[tuple[int, int, float]] = []
+        self.pos = np.zeros((self.n, 2))
+        self.angle = np.zeros(self.n)
+        self.vel = np.zeros((self.n, 2))
+        #: per hull, list of unit normals pointing from the hull into what it touches
+        self.touch: list[list[tuple[float, float]]] = [[] for _ in range(self.n)]
+        self._rows = self._row_ids = self._hull_rows = np.empty(0, dtype=np.intp)
+        self._read()
+
+    # ------------------------------------------------------------------ construction
+    def _add_obstacles(self, s: Scenario) -> list[pymunk.Shape]:
+        out = []
+        body = self.space.static_body
+        for ob in s.obstacles:
+            if ob.circle is not None:
+                out.append(pymunk.Circle(body, ob.circle.radius, ob.circle.center))
+                continue
+            pts = [tuple(map(float, p)) for p in ob.polygon]
+            if _signed_area(pts) < 0:
+                pts.reverse()
+            if _is_convex(pts):
+                pieces = [pts]
+            else:
+                pieces = pymunk.autogeometry.convex_decomposition(pts + [pts[0]], 0.0)
+            out.extend(pymunk.Poly(body, [tuple(q) for q in piece[:len(piece) - (piece[0] == piece[-1])]])
+                       for piece in pieces)
+        for shape in out:
+            shape.collision_type = CT_STATIC
+            shape.friction, shape.elasticity = 0.5, 0.1
+            shape.filter = pymunk.ShapeFilter(categories=CAT_ROCK)
+        self.space.add(*out)
+        return out
+
+    def _add_arena(self, arena) -> list[pymunk.Shape]:
+        (x0, y0), (x1, y1) = arena
+        corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+        body = self.space.static_body
+        walls = [pymunk.Segment(body, corners[k], corners[(k + 1) % 4], 0.05) for k in range(4)]
+        for w in walls:
+            w.collision_type = CT_STATIC
+            w.friction, w.elasticity = 0.5, 0.1
+            w.filter = pymunk.ShapeFilter(categories=CAT_WALL)
+        self.space.add(*walls)
+        return walls
+
+    # ------------------------------------------------------------------ stepping
+    def _read(self) -> None:
+        buf = self._buf
+        buf.clear()
+        pb.get_space_bodies(self.space, self._fields_get, buf)
+        f = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, self._lay_get.float_stride)
+        ids = np.frombuffer(buf.int_buf(), dtype=np.uintp)
+        if len(ids) != len(self._rows) or not np.array_equal(ids, self._row_ids):
+            # the batch also lists the static body; map rows to hull indices once
+            self._row_ids = ids.copy()
+            self._rows = np.fromiter((self._body_index.get(int(i), STATIC) for i in ids),
+                                     dtype=np.intp, count=len(ids))
+            self._hull_rows = np.flatnonzero(self._rows != STATIC)
+        rows, order = self._hull_rows, self._rows[self._hull_rows]
+        o = self._lay_get[pb.BodyFields.POSITION][0]
+        self.pos[order] = f[rows, o:o + 2]
+        self.angle[order] = f[rows, self._lay_get[pb.BodyFields.ANGLE][0]]
+        o = self._lay_get[pb.BodyFields.VELOCITY][0]
+        self.vel[order] = f[rows, o:o + 2]
+
+    def forces(self, v_des: np.ndarray) -> np.ndarray:
+        """World-frame force on each hull (thrust toward ``v_des`` + drag), thrust-limited."""
+        c, s = _rot(self.angle)
+        rel = self.vel - self.current
+        u = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1)
+        drag = -(self.drag_lin * u + self.drag_quad * u * np.abs(u))
+        want = v_des - self.current
+        uw = np.stack([c * want[:, 0] + s * want[:, 1], -s * want[:, 0] + c * want[:, 1]], axis=1)
+        err = v_des - self.vel
+        ue = np.stack([c * err[:, 0] + s * err[:, 1], -s * err[:, 0] + c * err[:, 1]], axis=1)
+        thrust = self.drag_lin * uw + self.drag_quad * uw * np.abs(uw) + self.mass * ue / TAU_V
+        norm = np.linalg.norm(thrust, axis=1)
+        thrust *= np.minimum(1.0, self.thrust_max / np.maximum(norm, 1e-12))[:, None]
+        fb = thrust + drag
+        return np.stack([c * fb[:, 0] - s * fb[:, 1], s * fb[:, 0] + c * fb[:, 1]], axis=1)
+
+    def step(self, v_des: np.ndarray, w_des: np.ndarray) -> None:
+        """Advance one ``dt`` with commanded ground velocities (N, 2) and yaw rates (N,)."""
+        w = np.clip(w_des, -self.wmax, self.wmax)
+        self.new_contacts = []
+        self.touch = [[] for _ in range(self.n)]
+        h = self.dt / self.substeps
+        for _ in range(self.substeps):
+            force = self.forces(v_des)
+            rec = self._records()
+            rows, order = self._hull_rows, self._rows[self._hull_rows]
+            o = self._lay_set[pb.BodyFields.FORCE][0]
+            rec[rows, o:o + 2] = force[order]
+            rec[rows, self._lay_set[pb.BodyFields.ANGULAR_VELOCITY][0]] = w[order]
+            pb.set_space_bodies(self.space, self._fields_set, self._set_buf)
+            vel_before = self.vel.copy()
+            self.space.step(h)
+            self._contacts(vel_before)
+            self._read()
+
+    def _records(self) -> np.ndarray:
+        """The (rows, stride) array exported to the batch setter (one per body layout)."""
+        if self._rec is None or len(self._rec) != len(self._rows):
+            self._rec = np.zeros((len(self._rows), self._lay_set.float_stride))
+            self._set_buf = pb.Buffer()
+            self._set_buf.set_float_buf(self._rec)
+        return self._rec
+
+    def _contacts(self, vel_before: np.ndarray) -> None:
+        buf = self._arb_buf
+        buf.clear()
+        pb.get_space_arbiters(self.space, self._arb_fields, buf)
+        ints = np.frombuffer(buf.int_buf(), dtype=np.uintp)
+        if not len(ints):
+            return
+        lay = self._lay_arb
+        ints = ints.reshape(-1, lay.int_stride)
+        fl = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, lay.float_stride)
+        ia, ib = lay[pb.ArbiterFields.BODY_A_ID][0], lay[pb.ArbiterFields.BODY_B_ID][0]
+        ifc = lay[pb.ArbiterFields.IS_FIRST_CONTACT][0]
+        on = lay[pb.ArbiterFields.NORMAL][0]
+        for row, frow in zip(ints, fl, strict=True):
+            a = self._body_index.get(int(row[ia]), STATIC)
+            b = self._body_index.get(int(row[ib]), STATIC)
+            if a == STATIC and b == STATIC:
+                continue
+            nx, ny = float(frow[on]), float(frow[on + 1])
+            if a != STATIC:
+                self.touch[a].append((nx, ny))
+            if b != STATIC:
+                self.touch[b].append((-nx, -ny))
+            if row[ifc]:
+                va = vel_before[a] if a != STATIC else 0.0
+                vb = vel_before[b] if b != STATIC else 0.0
+                speed = float(np.linalg.norm(np.asarray(va) - np.asarray(vb)))
+                self._record(a, b, speed)
+
+    def _record(self, a: int, b: int, speed: float) -> None:
+        ida = self.ids[a] if a != STATIC else 0
+        idb = self.ids[b] if b != STATIC else 0
+        key = (min(ida, idb), max(ida, idb)) if ida and idb else (max(ida, idb), 0)
+        self.contact_max[key] = max(self.contact_max.get(key, 0.0), speed)
+        self.new_contacts.append((*key, speed))
+
+    def pushing(self, direction: np.ndarray, cos_min: float = 0.5) -> np.ndarray:
+        """Per hull: touching something within acos(cos_min) of ``direction`` (N, 2 unit)."""
+        out = np.zeros(self.n, dtype=bool)
+        for k, normals in enumerate(self.touch):
+            if normals:
+                d = direction[k]
+                out[k] = any(nx * d[0] + ny * d[1] >= cos_min for nx, ny in normals)
+        return out
+
+    def in_contact(self) -> np.ndarray:
+        return np.array([bool(t) for t in self.touch], dtype=bool)
+
+    def poses(self) -> tuple[Pose, ...]:
+        deg = np.degrees(self.angle) % 360.0
+        return tuple(Pose(id=i, x=float(x), y=float(y), heading_deg=float(h))
+                     for i, (x, y), h in zip(self.ids, self.pos, deg, strict=True))
+
+    def nose(self) -> np.ndarray:
+        """Camera positions: the middle of each hull's bow (N, 2)."""
+        c, s = _rot(self.angle)
+        return self.pos + self.half[0] * np.stack([c, s], axis=1)
+
+
+def _signed_area(pts) -> float:
+    x = np.array([p[0] for p in pts])
+    y = np.array([p[1] for p in pts])
+    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+
+
+def _is_convex(pts) -> bool:
+    p = np.asarray(pts, dtype=float)
+    d1 = np.roll(p, -1, axis=0) - p
+    d2 = np.roll(d1, -1, axis=0)
+    cross = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    return bool(np.all(cross >= -1e-12))

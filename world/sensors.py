@@ -1,0 +1,61 @@
+"""Compass and odometry: what a vehicle knows about its own motion (never a global position).
+
+* Compass: true heading + a bias (``noise.compass_bias_deg``; a ``compass-bias`` fault adds
+  a jump to it) + Gaussian white noise of ``noise.compass_deg`` RMS, in [0, 360).  The
+  vehicle's *compass-aligned frame* is the world frame turned by its compass error, so a
+  world direction at angle a reads a + bias in that frame.
+* Odometry: the displacement since the vehicle's previous ``Sense``, measured by the same
+  dead-reckoning sensor the autopilot uses (scaled by its movement error), expressed in the
+  compass-aligned frame (rotated by the bias; the white noise of the compass averages out
+  over the many samples a real DVL/compass integration takes), plus Gaussian noise of
+  ``noise.odom_frac`` times the distance on each axis.
+"""
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+
+from shoal.scenario import Scenario
+
+
+class Compass:
+    def __init__(self, s: Scenario, rngs: Sequence[np.random.Generator]):
+        self.sd = s.noise.compass_deg
+        self.rngs = list(rngs)
+        self.bias = np.full(len(self.rngs), float(s.noise.compass_bias_deg))
+
+    def offset_rad(self) -> np.ndarray:
+        """Each compass's bias (rad): the firmware steers true heading = target - bias."""
+        return np.radians(self.bias)
+
+    def read(self, k: int, true_heading_rad: float) -> float:
+        noise = self.rngs[k].normal(0.0, self.sd) if self.sd > 0 else 0.0
+        return float((math.degrees(true_heading_rad) + self.bias[k] + noise) % 360.0)
+
+    def jump(self, k: int, delta_deg: float) -> None:
+        self.bias[k] += delta_deg
+
+
+class Odometry:
+    def __init__(self, s: Scenario, rngs: Sequence[np.random.Generator]):
+        self.frac = s.noise.odom_frac
+        self.rngs = list(rngs)
+        self.acc = np.zeros((len(self.rngs), 2))
+
+    def accumulate(self, disp: np.ndarray, scale: np.ndarray) -> None:
+        """Add one step's true ground displacement (N, 2) seen through each hull's scale."""
+        self.acc += disp * scale[:, None]
+
+    def read(self, k: int, bias_deg: float) -> tuple[float, float]:
+        """Displacement since the previous read, compass-aligned, noisy; resets."""
+        dx, dy = self.acc[k]
+        self.acc[k] = 0.0
+        b = math.radians(bias_deg)
+        c, s = math.cos(b), math.sin(b)
+        x, y = c * dx - s * dy, s * dx + c * dy
+        d = math.hypot(dx, dy)
+        if self.frac > 0 and d > 0:
+            nx, ny = self.rngs[k].normal(0.0, self.frac * d, size=2)
+            x, y = x + nx, y + ny
+        return float(x), float(y)
