@@ -40,8 +40,8 @@ Table = Mapping[VehicleId, Sequence[tuple[VehicleId, float, float]]]
 
 #: Huber threshold in units of the robust residual scale (median edge residual)
 HUBER_K = 2.0
-_IRLS_MAX = 50
-_IRLS_TOL = 1e-10
+_IRLS_MAX = 200
+_IRLS_TOL = 1e-9
 
 
 class DisconnectedError(ValueError):
