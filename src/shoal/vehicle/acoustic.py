@@ -1,0 +1,292 @@
+"""The vehicle-to-vehicle packet codec inside ``Tx``/``Rx`` payloads (docs/protocol.md).
+
+Compact fixed-layout binary (``struct``, little endian), one packet per acoustic
+transmission, at most ``channel.max_packet_bytes`` bytes.  Every packet is
+
+    byte 0      (version << 4) | kind
+    ...         kind-specific body
+    last 2      CRC-32 of everything before, low 16 bits
+
+so a corrupted payload is recognised and dropped (counted), never acted on.  Ids are u16
+(the protocol carries swarms of up to 65535 vehicles), coordinates int16 centimetres
+(+-327 m, far beyond any camera range), epochs a (number u16, coordinator u16) pair.
+
+Kinds:
+
+* ``TAB``  one fragment of a neighbour table (Alg. 1 line 4: ``{R_i, N_Ri, {p_ij}}``):
+  epoch, origin, version (16-bit hash of the whole table, so fragments of two different
+  tables of one origin never mix), fragment index and count, neighbour count, then
+  ``(j u16, x i16, y i16)`` entries.
+* ``HB``   heartbeat and digest announcement: epoch, phase, flags, digest (u32, 0 = none
+  yet), then three bitmaps over the epoch's roster (sorted, bit k = k-th member): tables
+  held (``have``), members heard announcing the same digest (``agree``), members heard
+  recently (``alive``).
+* ``EPOCH`` a coordinator's roster for a new epoch: bitmap over ids 1..8*len.
+* ``JOIN`` a vehicle outside the current epoch (late, restarted, excluded) or in conflict
+  asks the coordinator for an epoch that includes it; relayed a bounded number of hops.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+VERSION = 1
+TAB, HB, EPOCH, JOIN = 1, 2, 3, 4
+KIND_NAMES = {TAB: "tab", HB: "hb", EPOCH: "epoch", JOIN: "join"}
+
+PHASES = ("scan", "share", "plan", "transit", "adwcc", "arrived", "consensus", "rejoin",
+          "lost")
+PHASE_CODE = {p: k for k, p in enumerate(PHASES)}
+#: HB flag: the sender has planned in this epoch (its digest is final)
+FLAG_COMMITTED = 1
+#: JOIN reasons
+JOIN_IN, JOIN_CONFLICT = 0, 1
+
+MAX_ID = 0xFFFF
+CM = 100.0
+_I16 = 32767
+
+_TAB_HEAD = struct.Struct("<BHHHHBBH")  # kind, en, ec, origin, ver, idx, nfrag, count
+_ENTRY = struct.Struct("<Hhh")
+_HB_HEAD = struct.Struct("<BHHBBIH")  # kind, en, ec, phase, flags, digest, nroster
+_EPOCH_HEAD = struct.Struct("<BHHB")  # kind, en, ec, bitmap bytes
+_JOIN = struct.Struct("<BHHHBBH")  # kind, en, ec, joiner, reason, hops, nonce
+_CRC = struct.Struct("<H")
+
+Epoch = tuple[int, int]  # (number, coordinator id); epoch 0 is (0, 0)
+Entry = tuple[int, float, float]  # (neighbour id, x m, y m)
+
+
+class PacketError(ValueError):
+    """A payload that is not a valid packet; ``reason`` names the drop counter."""
+
+    def __init__(self, reason: str):
+        super().__init__(reason)
+        self.reason = reason
+
+
+@dataclass(frozen=True, slots=True)
+class TabFragment:
+    epoch: Epoch
+    origin: int
+    version: int
+    index: int
+    nfrag: int
+    count: int
+    entries: tuple[Entry, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Heartbeat:
+    epoch: Epoch
+    phase: str
+    committed: bool
+    digest: int
+    nroster: int
+    have: tuple[bool, ...]
+    agree: tuple[bool, ...]
+    alive: tuple[bool, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class EpochAnnounce:
+    epoch: Epoch
+    roster: tuple[int, ...]
+
+
+@dataclass(frozen=True, slots=True)
+class Join:
+    epoch: Epoch
+    joiner: int
+    reason: int
+    hops: int
+    nonce: int
+
+
+Packet = TabFragment | Heartbeat | EpochAnnounce | Join
+
+
+# ------------------------------------------------------------------------ helpers
+def _seal(body: bytes) -> bytes:
+    return body + _CRC.pack(zlib.crc32(body) & 0xFFFF)
+
+
+def _kind(k: int) -> int:
+    return (VERSION << 4) | k
+
+
+def _check_id(v: int, what: str) -> int:
+    v = int(v)
+    if not 0 <= v <= MAX_ID:
+        raise ValueError(f"{what} {v} does not fit the protocol's u16 ids")
+    return v
+
+
+def quantise(v: float) -> float:
+    """A coordinate as the wire carries it (int16 cm), clamped to the codec's range."""
+    return max(-_I16, min(_I16, round(float(v) * CM))) / CM
+
+
+def bits(flags: Sequence[bool]) -> bytes:
+    out = bytearray((len(flags) + 7) // 8)
+    for k, f in enumerate(flags):
+        if f:
+            out[k >> 3] |= 1 << (k & 7)
+    return bytes(out)
+
+
+def unbits(data: bytes, n: int) -> tuple[bool, ...]:
+    return tuple(bool(data[k >> 3] >> (k & 7) & 1) for k in range(n))
+
+
+def entries_per_fragment(max_bytes: int) -> int:
+    return (max_bytes - _TAB_HEAD.size - _CRC.size) // _ENTRY.size
+
+
+def hb_size(nroster: int) -> int:
+    return _HB_HEAD.size + 3 * ((nroster + 7) // 8) + _CRC.size
+
+
+def epoch_size(max_id: int) -> int:
+    return _EPOCH_HEAD.size + (max_id + 7) // 8 + _CRC.size
+
+
+def check_capacity(max_bytes: int, count: int) -> None:
+    """Raise ValueError if a swarm of ``count`` cannot speak this protocol in such packets."""
+    if entries_per_fragment(max_bytes) < 1:
+        raise ValueError(f"channel.max_packet_bytes={max_bytes} cannot hold one table entry "
+                         f"(needs >= {_TAB_HEAD.size + _ENTRY.size + _CRC.size})")
+    for what, size in (("heartbeat", hb_size(count)), ("epoch roster", epoch_size(count))):
+        if size > max_bytes:
+            raise ValueError(f"a {what} for {count} vehicles needs {size} bytes > "
+                             f"channel.max_packet_bytes={max_bytes}")
+    if count > MAX_ID:
+        raise ValueError(f"{count} vehicles exceed the protocol's u16 ids")
+
+
+# ------------------------------------------------------------------------ encoders
+def table_version(entries: Sequence[Entry]) -> int:
+    """16-bit identity of a (quantised) table, so fragments of different tables never mix."""
+    return zlib.crc32(b"".join(_ENTRY.pack(j, round(x * CM), round(y * CM))
+                               for j, x, y in entries)) & 0xFFFF
+
+
+def encode_table(epoch: Epoch, origin: int, entries: Sequence[Entry], max_bytes: int
+                 ) -> list[bytes]:
+    """The fragments of one neighbour table (at least one, even for no neighbours)."""
+    q = [(_check_id(j, "neighbour id"), quantise(x), quantise(y)) for j, x, y in entries]
+    per = entries_per_fragment(max_bytes)
+    if per < 1:
+        raise ValueError(f"max_packet_bytes={max_bytes} cannot hold one table entry")
+    nfrag = max(1, -(-len(q) // per))
+    if nfrag > 255:
+        raise ValueError(f"table of {len(q)} entries needs {nfrag} > 255 fragments")
+    ver = table_version(q)
+    out = []
+    for k in range(nfrag):
+        chunk = q[k * per:(k + 1) * per]
+        body = _TAB_HEAD.pack(_kind(TAB), epoch[0], epoch[1], _check_id(origin, "origin"), ver,
+                              k, nfrag, len(q))
+        body += b"".join(_ENTRY.pack(j, round(x * CM), round(y * CM)) for j, x, y in chunk)
+        out.append(_seal(body))
+    return out
+
+
+def encode_heartbeat(hb: Heartbeat) -> bytes:
+    flags = FLAG_COMMITTED if hb.committed else 0
+    body = _HB_HEAD.pack(_kind(HB), hb.epoch[0], hb.epoch[1], PHASE_CODE[hb.phase], flags,
+                         hb.digest & 0xFFFFFFFF, hb.nroster)
+    for bm in (hb.have, hb.agree, hb.alive):
+        if len(bm) != hb.nroster:
+            raise ValueError("heartbeat bitmaps must have one bit per roster member")
+        body += bits(bm)
+    return _seal(body)
+
+
+def encode_epoch(epoch: Epoch, roster: Sequence[int]) -> bytes:
+    roster = sorted({_check_id(v, "member") for v in roster})
+    if not roster or roster[0] < 1:
+        raise ValueError("a roster holds ids >= 1")
+    flags = [False] * roster[-1]
+    for v in roster:
+        flags[v - 1] = True
+    bm = bits(flags)
+    if len(bm) > 255:
+        raise ValueError("roster bitmap exceeds 255 bytes")
+    return _seal(_EPOCH_HEAD.pack(_kind(EPOCH), epoch[0], epoch[1], len(bm)) + bm)
+
+
+def encode_join(j: Join) -> bytes:
+    return _seal(_JOIN.pack(_kind(JOIN), j.epoch[0], j.epoch[1], _check_id(j.joiner, "joiner"),
+                            j.reason, j.hops, j.nonce & 0xFFFF))
+
+
+# ------------------------------------------------------------------------ decoder
+def decode(data: bytes) -> Packet:
+    """One packet, or :class:`PacketError` (reason ``short``, ``crc``, ``version``, ``kind``,
+    ``malformed``)."""
+    data = bytes(data)
+    if len(data) < 1 + _CRC.size:
+        raise PacketError("short")
+    body, (crc,) = data[:-_CRC.size], _CRC.unpack(data[-_CRC.size:])
+    if zlib.crc32(body) & 0xFFFF != crc:
+        raise PacketError("crc")
+    if body[0] >> 4 != VERSION:
+        raise PacketError("version")
+    try:
+        return _DECODERS[body[0] & 0x0F](body)
+    except KeyError:
+        raise PacketError("kind") from None
+    except (struct.error, IndexError, ValueError):
+        raise PacketError("malformed") from None
+
+
+def _dec_tab(body: bytes) -> TabFragment:
+    _, en, ec, origin, ver, idx, nfrag, count = _TAB_HEAD.unpack_from(body)
+    rest = body[_TAB_HEAD.size:]
+    if len(rest) % _ENTRY.size or not 0 <= idx < nfrag or origin == 0:
+        raise ValueError("bad table fragment")
+    ents = tuple((j, x / CM, y / CM) for j, x, y in _ENTRY.iter_unpack(rest))
+    if len(ents) > count or any(j == 0 for j, _, _ in ents):
+        raise ValueError("bad table entries")
+    return TabFragment((en, ec), origin, ver, idx, nfrag, count, ents)
+
+
+def _dec_hb(body: bytes) -> Heartbeat:
+    _, en, ec, phase, flags, digest, n = _HB_HEAD.unpack_from(body)
+    nb = (n + 7) // 8
+    rest = body[_HB_HEAD.size:]
+    if len(rest) != 3 * nb or phase >= len(PHASES):
+        raise ValueError("bad heartbeat")
+    have, agree, alive = (unbits(rest[k * nb:(k + 1) * nb], n) for k in range(3))
+    return Heartbeat((en, ec), PHASES[phase], bool(flags & FLAG_COMMITTED), digest, n,
+                     have, agree, alive)
+
+
+def _dec_epoch(body: bytes) -> EpochAnnounce:
+    _, en, ec, nb = _EPOCH_HEAD.unpack_from(body)
+    bm = body[_EPOCH_HEAD.size:]
+    if len(bm) != nb:
+        raise ValueError("bad roster")
+    roster = tuple(k + 1 for k, f in enumerate(unbits(bm, 8 * nb)) if f)
+    if not roster or ec not in roster:
+        raise ValueError("a roster must be non-empty and hold its coordinator")
+    return EpochAnnounce((en, ec), roster)
+
+
+def _dec_join(body: bytes) -> Join:
+    _, en, ec, joiner, reason, hops, nonce = _JOIN.unpack(body)
+    if joiner == 0 or reason not in (JOIN_IN, JOIN_CONFLICT):
+        raise ValueError("bad join")
+    return Join((en, ec), joiner, reason, hops, nonce)
+
+
+_DECODERS = {TAB: _dec_tab, HB: _dec_hb, EPOCH: _dec_epoch, JOIN: _dec_join}
+
+
+def kind_of(data: bytes) -> str:
+    """Counter name of a raw payload's kind (for per-kind traffic accounting)."""
+    return KIND_NAMES.get(data[0] & 0x0F, "other") if data else "other"

@@ -1,0 +1,475 @@
+"""The vehicle: a sans-IO state machine, ``Vehicle.handle(event, now) -> list[action]``.
+
+One object per vehicle wires the pieces together (docs/vehicle.md has the state diagram,
+docs/protocol.md the packets and the safety argument):
+
+    scan -> share -> plan -> transit -> (adwcc) -> arrived        (controller "hybrid")
+    scan -> share -> plan -> consensus -> arrived                  (controller "consensus")
+
+with, at any time, an *epoch* change: a roster member silent past ``lost_after_s``, a
+vehicle asking to (re)join, or a digest conflict makes the coordinator (lowest live member)
+announce a new epoch; every member of its roster stops, rescans, shares and replans.  A
+vehicle left out of a roster goes to ``rejoin`` and asks to be let in.
+
+Pure: no IO, no clock (``now`` is the sim time of the last message, given by the adapter),
+randomness only from the generator passed in (timer jitter).
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Iterable
+
+import numpy as np
+
+from shoal import wire
+from shoal.ids import vehicle_ids
+from shoal.scenario import Scenario
+
+from . import acoustic as ac
+from .driver import Driver
+from .events import (
+    Event,
+    Publish,
+    RxEvent,
+    SendCmd,
+    SenseEvent,
+    SetTimer,
+    Start,
+    TimerEvent,
+    Transmit,
+)
+from .membership import Membership, newer
+from .motion import MotionContext, mission
+from .planning import Algorithms, EpochPlan, default_algorithms, make_plan
+from .radio import CONTROL, DATA, TxQueue
+from .scan import ScanResult, scan
+from .share import Sharing
+
+STATUS_S = 2.0
+HB_SOON = (0.3, 1.2)  # s: jitter of an early heartbeat after a state change
+REPAIR = (0.3, 2.5)  # s: jitter before answering a peer's missing table
+SHARE_RETX = 3.0  # s: first retransmission of the own table, doubled up to heartbeat_s
+OPEN_DELAY = 2.0  # s: the coordinator collects joiners this long before opening an epoch
+MAX_JOIN_HOPS = 3
+RATE = {"join": 5.0, "announce": 3.0}
+
+
+class Vehicle:
+    """The whole on-board logic of vehicle ``vid`` (see the module docstring)."""
+
+    def __init__(self, vid: int, scenario: Scenario, rng: np.random.Generator,
+                 algo: Algorithms | None = None):
+        sc = scenario
+        ac.check_capacity(sc.channel.max_packet_bytes, sc.swarm.count)
+        self.vid, self.sc, self.rng = int(vid), sc, rng
+        self.ids = tuple(int(v) for v in vehicle_ids(sc.swarm.count))
+        if self.vid not in self.ids:
+            raise ValueError(f"vehicle id {vid} not in 1..{sc.swarm.count}")
+        self.algo = algo if algo is not None else default_algorithms()
+        self.now = 0.0
+        self.started = False
+        self.phase = "scan"
+        self.epoch: ac.Epoch = (0, 0)
+        self.roster: tuple[int, ...] = self.ids
+        self.max_n = 0
+        self.sharing: Sharing | None = None
+        self.plan: EpochPlan | None = None
+        self.plans: dict[ac.Epoch, EpochPlan] = {}
+        self.ctx: MotionContext | None = None
+        self.last_scan: ScanResult | None = None
+        self.outcome: str | None = None
+        self.members = Membership(self.vid, sc.strategy.lost_after_s)
+        self.counters: Counter[str] = Counter()
+        self.txq = TxQueue(sc.channel.bitrate_bps)
+        self.driver = Driver(sc, self._cmd, lambda at: self._timer("cmd", at), self._odometry)
+        self._out: list = []
+        self._seq = 0
+        self._timers: dict[str, float] = {}
+        self._compass = 0.0
+        self._odo = np.zeros(2)
+        self._repairs: dict[int, tuple[float, float]] = {}
+        self._tab_seen: dict[int, float] = {}
+        self._retx = SHARE_RETX
+        self._last: dict[str, float] = {}
+        self._joiners: set[int] = set()
+        self._seen_joins: set[tuple[int, int]] = set()
+        self._announce: bytes | None = None
+        self.lost_seen: set[int] = set()
+        self.note = ""
+
+    # ================================================================ entry point
+    def handle(self, event: Event, now: float) -> list:
+        self.now = max(self.now, float(now))
+        self._out = []
+        if isinstance(event, Start):
+            if not self.started:
+                self._start()
+        elif isinstance(event, SenseEvent):
+            self._on_sense(event.sense)
+        elif not self.started:
+            pass
+        elif isinstance(event, RxEvent):
+            self._on_rx(event.rx)
+        elif isinstance(event, TimerEvent):
+            self._on_timer(event.name)
+        self._flush()
+        out, self._out = self._out, []
+        return out
+
+    # ================================================================ plumbing
+    def _cmd(self, action) -> int:
+        self._seq += 1
+        self._out.append(SendCmd(wire.Cmd(src=self.vid, seq=self._seq, t=self.now, action=action)))
+        return self._seq
+
+    def _timer(self, name: str, at: float) -> None:
+        self._timers[name] = float(at)
+        self._out.append(SetTimer(name, float(at)))
+
+    def _soon(self, name: str, lo_hi: tuple[float, float]) -> None:
+        if name not in self._timers:
+            self._timer(name, self.now + float(self.rng.uniform(*lo_hi)))
+
+    def _odometry(self) -> np.ndarray:
+        return self._odo.copy()
+
+    def _send(self, payload: bytes, prio: int = DATA, key: object = None) -> None:
+        self.txq.put(payload, prio, key, self.phase)
+
+    def _flush(self) -> None:
+        for payload, phase in self.txq.pop_due(self.now):
+            self._out.append(Transmit(0, payload))
+            kind = ac.kind_of(payload)
+            self.counters["tx_packets"] += 1
+            self.counters["tx_bytes"] += len(payload)
+            self.counters[f"tx_packets_{phase}"] += 1
+            self.counters[f"tx_bytes_{phase}"] += len(payload)
+            self.counters[f"tx_{kind}"] += 1
+            if kind == "tab" and self.sharing is not None:
+                try:
+                    f = ac.decode(payload)
+                    self._tab_seen[f.origin] = self.now
+                except ac.PacketError:
+                    pass
+        if len(self.txq):
+            self._timer("tx", self.txq.free_at)
+
+    def _rate_ok(self, what: str) -> bool:
+        if self.now - self._last.get(what, -1e18) < RATE[what]:
+            return False
+        self._last[what] = self.now
+        return True
+
+    def _set_phase(self, phase: str) -> None:
+        if phase != self.phase:
+            self.phase = phase
+            self._publish()
+
+    # ================================================================ status
+    def status(self) -> wire.Status:
+        sh, plan, ctx = self.sharing, self.plan, self.ctx
+        digest = sh.digest if sh is not None and sh.digest else 0
+        mine = plan is not None and self.vid in plan.ord_of
+        return wire.Status(
+            src=self.vid, t=self.now, phase=self.phase, epoch=self.epoch[0],
+            digest=f"{digest:08x}" if digest else "",
+            ord=plan.ord_of[self.vid] if mine else None,
+            slot=tuple(plan.slot[self.vid]) if mine else None,
+            axis_deg=plan.axis_deg if plan is not None else None,
+            members=tuple(plan.members) if plan is not None else tuple(self.roster),
+            lost=tuple(sorted(self.lost_seen)),
+            hampered=bool(ctx and ctx.hampered), escapes=ctx.escapes if ctx else 0,
+            loops=ctx.loops if ctx else 0,
+            counters={k: int(v) for k, v in sorted(self.counters.items())},
+            note=self.note[:512])
+
+    def _publish(self) -> None:
+        self._out.append(Publish(self.status()))
+
+    # ================================================================ lifecycle
+    def _start(self) -> None:
+        self.started = True
+        self.members.grace(self.ids, self.now)
+        self._begin_epoch((0, 0), self.ids)
+        self._soon("hb", HB_SOON)
+        self._timer("status", self.now + STATUS_S)
+
+    def _begin_epoch(self, epoch: ac.Epoch, roster: Iterable[int]) -> None:
+        self.driver.abort()
+        self.epoch, self.roster = epoch, tuple(sorted(set(roster)))
+        self.max_n = max(self.max_n, epoch[0])
+        self.sharing = Sharing(epoch, self.roster, self.vid)
+        self.plan = self.ctx = None
+        self.outcome = None
+        self._repairs.clear()
+        self._tab_seen.clear()
+        self._joiners.clear()
+        self.txq.clear(DATA)
+        self._retx = SHARE_RETX
+        self.members.grace(self.roster, self.now)
+        self._odo[:] = 0.0
+        self.counters["epochs"] += 1
+        self._set_phase("scan")
+        self.driver.run(scan(self.vid, set(self.ids), self._compass), self._scan_done, self.now)
+
+    def _scan_done(self, res: ScanResult) -> None:
+        self.last_scan = res
+        self.counters["frames_ok"] += res.frames_ok
+        self.counters["headings_missed"] += res.headings_missed
+        own = self.sharing.set_own(res.entries())
+        self._set_phase("share")
+        self._send_table(self.vid, own)
+        self._timer("share", self.now + self._retx)
+        self._soon("hbsoon", HB_SOON)
+        self._check_agreement()
+
+    def _send_table(self, origin: int, entries) -> None:
+        for k, frag in enumerate(ac.encode_table(self.epoch, origin, entries,
+                                                 self.sc.channel.max_packet_bytes)):
+            self._send(frag, DATA, ("tab", origin, k))
+
+    def _check_agreement(self) -> None:
+        sh = self.sharing
+        if sh is None or self.plan is not None or self.phase in ("lost", "rejoin"):
+            return
+        if sh.conflict():
+            self._conflict()
+        if sh.agreed():
+            self._commit()
+
+    def _commit(self) -> None:
+        sh = self.sharing
+        try:
+            plan = make_plan(sh.tables, self.roster, self.epoch, sh.digest, self.sc, self.algo)
+        except Exception as e:  # a planning failure must not kill the vehicle
+            self.counters["plan_errors"] += 1
+            self.note = f"plan failed: {type(e).__name__}: {e}"[:200]
+            self._set_phase("lost")
+            return
+        self.plan = self.plans[self.epoch] = plan
+        self.counters["plans"] += 1
+        self._soon("hbsoon", HB_SOON)
+        if self.vid not in plan.ord_of:
+            self.note = "unplaced: outside the planned component of the perception graph"
+            self._set_phase("lost")
+            return
+        self._set_phase("plan")
+        self.ctx = MotionContext(
+            me=self.vid, plan=plan, sc=self.sc, algo=self.algo, compass=lambda: self._compass,
+            position=lambda: np.asarray(plan.positions[self.vid]) + self._odo,
+            set_phase=self._set_phase)
+        self.driver.run(mission(self.ctx), self._mission_done, self.now)
+
+    def _mission_done(self, outcome: str) -> None:
+        self.outcome = outcome
+        if outcome == "gave_up":
+            self.note = f"gave up after {self.ctx.loops} loops"
+        self._set_phase("arrived")
+
+    # ================================================================ sense
+    def _on_sense(self, s: wire.Sense) -> None:
+        if s.dst != self.vid:
+            self.counters["sense_misaddressed"] += 1
+            return
+        self._compass = float(s.compass_deg)
+        self._odo += np.asarray(s.odom, dtype=float)
+        if self.started:
+            self.driver.on_sense(s, self.now)
+
+    # ================================================================ rx
+    def _on_rx(self, rx: wire.Rx) -> None:
+        if rx.dst not in (0, self.vid) or rx.src == self.vid or rx.src not in self.ids:
+            self.counters["rx_drop_address"] += 1
+            return
+        try:
+            pkt = ac.decode(rx.payload)
+        except ac.PacketError as e:
+            self.counters[f"rx_drop_{e.reason}"] += 1
+            return
+        self.counters[f"rx_{ac.kind_of(rx.payload)}"] += 1
+        self.members.heard(rx.src, self.now)
+        if isinstance(pkt, ac.TabFragment):
+            self._on_tab(pkt)
+        elif isinstance(pkt, ac.Heartbeat):
+            self._on_hb(rx.src, pkt)
+        elif isinstance(pkt, ac.EpochAnnounce):
+            self._on_epoch(pkt)
+        elif isinstance(pkt, ac.Join):
+            self._on_join(rx.src, pkt)
+
+    def _on_tab(self, f: ac.TabFragment) -> None:
+        if f.epoch != self.epoch or self.sharing is None:
+            return
+        self._tab_seen[f.origin] = self.now
+        if self.sharing.add_fragment(f):
+            self._soon("hbsoon", HB_SOON)
+            self._check_agreement()
+
+    def _on_hb(self, src: int, hb: ac.Heartbeat) -> None:
+        self.max_n = max(self.max_n, hb.epoch[0])
+        if hb.epoch == self.epoch:
+            if src not in self.roster:
+                if self._coordinating():
+                    self._joiners.add(src)
+                    self._soon("open", (OPEN_DELAY, OPEN_DELAY))
+                return
+            if hb.nroster != len(self.roster):
+                self.counters["rx_drop_roster"] += 1
+                return
+            self.members.report(src, self.now, self.roster, hb.alive)
+            if self.sharing is not None:
+                self.sharing.on_heartbeat(src, hb)
+                for origin in self.sharing.lacking(hb):
+                    self._schedule_repair(origin)
+                self._check_agreement()
+        elif newer(hb.epoch, self.epoch):
+            if self._rate_ok("join"):
+                self._send_join(ac.JOIN_IN)
+        elif src in self.roster and self._announce is not None and self._rate_ok("announce"):
+            self._send(self._announce, CONTROL, "epoch")
+
+    def _on_epoch(self, a: ac.EpochAnnounce) -> None:
+        self.max_n = max(self.max_n, a.epoch[0])
+        if not newer(a.epoch, self.epoch):
+            return
+        self._announce = ac.encode_epoch(a.epoch, a.roster)
+        if self.vid in a.roster:
+            self._send(self._announce, CONTROL, "epoch")  # relay once: multi-hop rosters
+            self._begin_epoch(a.epoch, a.roster)
+        else:
+            self._exclude(a.epoch, a.roster)
+
+    def _exclude(self, epoch: ac.Epoch, roster) -> None:
+        """Left out of a newer epoch (declared lost): stop and ask to rejoin."""
+        self.driver.abort()
+        self.epoch, self.roster = epoch, tuple(sorted(roster))
+        self.sharing = self.plan = self.ctx = None
+        self.txq.clear(DATA)
+        self._set_phase("rejoin")
+        self._send_join(ac.JOIN_IN)
+        self._timer("join", self.now + self.sc.strategy.heartbeat_s)
+
+    def _send_join(self, reason: int) -> None:
+        nonce = int(self.rng.integers(0, 0x10000))
+        j = ac.Join(self.epoch, self.vid, reason, 0, nonce)
+        self._seen_joins.add((self.vid, nonce))
+        self._send(ac.encode_join(j), CONTROL, ("join", reason))
+
+    def _on_join(self, src: int, j: ac.Join) -> None:
+        if j.joiner == self.vid or (j.joiner, j.nonce) in self._seen_joins \
+                or j.joiner not in self.ids:
+            return
+        self._seen_joins.add((j.joiner, j.nonce))
+        self.members.heard(j.joiner, self.now)
+        if self._coordinating():
+            if j.joiner not in self.roster or (j.reason == ac.JOIN_CONFLICT
+                                               and j.epoch == self.epoch):
+                self._joiners.add(j.joiner)
+                self._soon("open", (OPEN_DELAY, OPEN_DELAY))
+            elif newer(self.epoch, j.epoch) and self._announce is not None:
+                self._send(self._announce, CONTROL, "epoch")
+        elif j.hops < MAX_JOIN_HOPS and self.vid in self.roster:
+            relay = ac.Join(j.epoch, j.joiner, j.reason, j.hops + 1, j.nonce)
+            self._send(ac.encode_join(relay), CONTROL, ("join-relay", j.joiner))
+
+    # ================================================================ epochs
+    def _coordinating(self) -> bool:
+        return self.vid in self.roster and self.phase != "rejoin" and \
+            self.members.coordinator(self.roster, self.now) == self.vid
+
+    def _conflict(self) -> None:
+        self.counters["conflicts"] += 1
+        if self._coordinating():
+            self._joiners.add(self.vid)
+            self._soon("open", (OPEN_DELAY, OPEN_DELAY))
+        elif self._rate_ok("join"):
+            self._send_join(ac.JOIN_CONFLICT)
+
+    def _open_epoch(self) -> None:
+        """Coordinator: announce epoch (max n + 1, me) with the live members and joiners."""
+        roster = sorted(set(self.members.live(self.roster, self.now)) | self._joiners
+                        | {self.vid})
+        epoch = (self.max_n + 1, self.vid)
+        self._announce = ac.encode_epoch(epoch, roster)
+        self._send(self._announce, CONTROL, "epoch")
+        self.counters["epochs_opened"] += 1
+        self._timer("announce", self.now + float(self.rng.uniform(2.0, 4.0)))
+        self._begin_epoch(epoch, roster)
+
+    def _check_lost(self) -> None:
+        if self.phase == "rejoin":
+            return
+        lost = self.members.lost(self.roster, self.now)
+        self.lost_seen |= set(lost)
+        if lost and self._coordinating():
+            self._soon("open", (OPEN_DELAY, OPEN_DELAY))
+
+    # ================================================================ sharing upkeep
+    def _schedule_repair(self, origin: int) -> None:
+        if origin not in self._repairs:
+            self._repairs[origin] = (self.now + float(self.rng.uniform(*REPAIR)), self.now)
+            self._timer("repair", min(d for d, _ in self._repairs.values()))
+
+    def _do_repairs(self) -> None:
+        for origin, (due, asked) in list(self._repairs.items()):
+            if due > self.now + 1e-9:
+                continue
+            del self._repairs[origin]
+            if self._tab_seen.get(origin, -1.0) > asked:
+                self.counters["repairs_suppressed"] += 1
+            elif self.sharing is not None and origin in self.sharing.tables:
+                self.counters["repairs_sent"] += 1
+                self._send_table(origin, self.sharing.tables[origin])
+        if self._repairs:
+            self._timer("repair", min(d for d, _ in self._repairs.values()))
+
+    def _heartbeat(self) -> bytes:
+        sh, n = self.sharing, len(self.roster)
+        none = (False,) * n
+        return ac.encode_heartbeat(ac.Heartbeat(
+            epoch=self.epoch, phase=self.phase, committed=self.plan is not None,
+            digest=(sh.digest or 0) if sh else 0, nroster=n,
+            have=sh.have_bits() if sh else none, agree=sh.agree_bits() if sh else none,
+            alive=self.members.alive_bits(self.roster, self.now)))
+
+    # ================================================================ timers
+    def _on_timer(self, name: str) -> None:
+        at = self._timers.get(name)
+        if at is None or self.now < at - 1e-9:
+            return  # stale or early: the live deadline stays armed
+        del self._timers[name]
+        if name == "cmd":
+            self.driver.on_deadline(self.now)
+        elif name in ("hb", "hbsoon"):
+            self._send(self._heartbeat(), CONTROL, "hb")
+            if name == "hb":
+                hb = self.sc.strategy.heartbeat_s
+                self._timer("hb", self.now + hb * float(self.rng.uniform(0.9, 1.1)))
+                self._check_lost()
+        elif name == "status":
+            self._publish()
+            self._timer("status", self.now + STATUS_S)
+        elif name == "share":
+            self._retransmit_own()
+        elif name == "repair":
+            self._do_repairs()
+        elif name == "open":
+            if self._coordinating():
+                self._open_epoch()
+        elif name == "announce":
+            if self._announce is not None and self.phase in ("scan", "share"):
+                self._send(self._announce, CONTROL, "epoch")
+        elif name == "join":
+            if self.phase == "rejoin":
+                self._send_join(ac.JOIN_IN)
+                self._timer("join", self.now + self.sc.strategy.heartbeat_s)
+
+    def _retransmit_own(self) -> None:
+        sh = self.sharing
+        if sh is None or self.vid not in sh.tables or sh.agreed():
+            return
+        self.counters["retransmits"] += 1
+        self._send_table(self.vid, sh.tables[self.vid])
+        self._retx = min(2 * self._retx, self.sc.strategy.heartbeat_s)
+        self._timer("share", self.now + self._retx)

@@ -1,0 +1,76 @@
+"""The 360-degree scan (Alg. 1 lines 1-3, Alg. 2 lines 4-6) and the neighbour table.
+
+A scan turns through 24 headings 15 degrees apart - starting at the multiple of 15 nearest
+the current heading, counter-clockwise - and takes one camera frame at each.  A dropped
+frame (``ok`` false) is retried up to ``retries`` times; a heading whose frames all fail is
+skipped and counted.  Detections of the same neighbour in several frames (the 60-degree
+field of view overlaps four 15-degree steps) are merged into their mean: the neighbour
+table ``{j: p_ij}`` in the compass-aligned frame, as the paper's ``{p_ij}``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Generator
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from shoal import wire
+
+from .primitives import Request, Snap, Turn
+
+STEP_DEG = 15.0
+FRAMES = 24
+
+
+@dataclass(frozen=True)
+class ScanResult:
+    neighbours: dict[int, tuple[float, float]]
+    sightings: dict[int, int]
+    obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    frames_ok: int = 0
+    headings_missed: int = 0
+    retries: int = 0
+
+    def entries(self) -> list[tuple[int, float, float]]:
+        return [(j, x, y) for j, (x, y) in sorted(self.neighbours.items())]
+
+
+def headings(current_deg: float, step: float = STEP_DEG, count: int = FRAMES) -> list[float]:
+    k0 = round((current_deg % 360.0) / step)
+    return [((k0 + k) * step) % 360.0 for k in range(count)]
+
+
+def merge(frames: list[wire.CameraFrame], me: int, valid: Collection[int]) -> ScanResult:
+    """Mean position per neighbour id over the frames; obstacle points stacked (vectorised)."""
+    dets = [(d.id, d.x, d.y) for f in frames for d in f.neighbours if d.id != me and d.id in valid]
+    obst = [p for f in frames for p in f.obstacles]
+    obstacles = np.asarray(obst, dtype=float).reshape(-1, 2)
+    if not dets:
+        return ScanResult({}, {}, obstacles, len(frames))
+    a = np.asarray(dets, dtype=float)
+    ids, inv, counts = np.unique(a[:, 0].astype(int), return_inverse=True, return_counts=True)
+    sx = np.bincount(inv, weights=a[:, 1]) / counts
+    sy = np.bincount(inv, weights=a[:, 2]) / counts
+    nb = {int(i): (float(x), float(y)) for i, x, y in zip(ids, sx, sy, strict=True)}
+    return ScanResult(nb, {int(i): int(c) for i, c in zip(ids, counts, strict=True)},
+                      obstacles, len(frames))
+
+
+def scan(me: int, valid: Collection[int], current_deg: float, retries: int = 2
+         ) -> Generator[Request, object, ScanResult]:
+    """The scan procedure: yields Turn/Snap requests, returns the merged :class:`ScanResult`."""
+    good: list[wire.CameraFrame] = []
+    missed = tries = 0
+    for h in headings(current_deg):
+        yield Turn(h)
+        for attempt in range(retries + 1):
+            frame = yield Snap()
+            if isinstance(frame, wire.CameraFrame) and frame.ok:
+                good.append(frame)
+                break
+            tries += attempt < retries
+        else:
+            missed += 1
+    res = merge(good, me, valid)
+    return ScanResult(res.neighbours, res.sightings, res.obstacles, len(good), missed, tries)

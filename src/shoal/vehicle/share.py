@@ -1,0 +1,158 @@
+"""The sharing phase of one epoch (Alg. 1 line 4) and the digest agreement before planning.
+
+Each member of an epoch's roster contributes one neighbour table.  :class:`Sharing` holds
+what this vehicle knows of the epoch: complete tables, partial fragments, the digests the
+members announced, and who is known to agree with this vehicle's digest.
+
+Safety rules (argued in docs/protocol.md):
+
+* A table is identified by (origin, epoch, version).  Once a vehicle holds a complete table
+  of an origin for an epoch it never replaces it (first complete version wins), so each
+  vehicle holds at most one set per epoch and announces at most one digest per epoch.
+* The digest covers the epoch, the roster and every table (quantised as on the wire).
+* :meth:`Sharing.agreed` - the only gate to planning - needs every roster table *and*
+  evidence that every member announced the same digest: heard directly in its heartbeat,
+  or reported in the ``agree`` bitmap of a member that announced that same digest.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+from collections.abc import Iterable, Sequence
+
+from .acoustic import Entry, Epoch, Heartbeat, TabFragment, quantise
+
+#: partial versions kept per origin (a restarted vehicle may produce a second version)
+MAX_VERSIONS = 4
+
+
+def digest_of(epoch: Epoch, roster: Sequence[int], tables: dict[int, tuple[Entry, ...]]) -> int:
+    """32-bit digest of an epoch's set of tables (never 0: 0 means "no digest yet")."""
+    h = hashlib.blake2b(digest_size=8)
+    h.update(struct.pack("<HH", *epoch))
+    h.update(struct.pack(f"<{len(roster)}H", *roster))
+    for origin in roster:
+        ents = sorted(tables[origin])
+        h.update(struct.pack("<HH", origin, len(ents)))
+        for j, x, y in ents:
+            h.update(struct.pack("<Hhh", j, round(x * 100), round(y * 100)))
+    d = int.from_bytes(h.digest()[:4], "little")
+    return d or 1
+
+
+class Sharing:
+    """What one vehicle knows of the sharing phase of one epoch."""
+
+    def __init__(self, epoch: Epoch, roster: Iterable[int], me: int):
+        self.epoch = epoch
+        self.roster: tuple[int, ...] = tuple(sorted(set(int(v) for v in roster)))
+        if me not in self.roster:
+            raise ValueError(f"vehicle {me} is not in the roster {self.roster}")
+        self.me = me
+        self.index = {v: k for k, v in enumerate(self.roster)}
+        self.tables: dict[int, tuple[Entry, ...]] = {}
+        self._partial: dict[int, dict[int, dict[int, TabFragment]]] = {}
+        self.announced: dict[int, int] = {}  # member -> latest digest it announced
+        self._agree_of: dict[int, frozenset[int]] = {}  # member -> its latest agree bitmap
+        self.vouched: set[int] = set()  # members known to have announced *my* digest
+        self._digest: int | None = None
+        self.duplicates = 0
+
+    # ---------------------------------------------------------------- tables
+    def set_own(self, entries: Iterable[Entry]) -> tuple[Entry, ...]:
+        """Install this vehicle's own table (quantised as the wire carries it); returns it."""
+        if self.me in self.tables:
+            raise ValueError("own table already set for this epoch")
+        own = tuple(sorted((int(j), quantise(x), quantise(y)) for j, x, y in entries))
+        self._complete(self.me, own)
+        return own
+
+    def add_fragment(self, f: TabFragment) -> bool:
+        """Take one fragment; True when it completed a table this vehicle did not hold."""
+        if f.epoch != self.epoch or f.origin not in self.index:
+            return False
+        if f.origin in self.tables:
+            self.duplicates += 1
+            return False
+        versions = self._partial.setdefault(f.origin, {})
+        if f.version not in versions and len(versions) >= MAX_VERSIONS:
+            return False
+        frags = versions.setdefault(f.version, {})
+        if f.index in frags:
+            self.duplicates += 1
+            return False
+        if frags and next(iter(frags.values())).nfrag != f.nfrag:
+            return False
+        frags[f.index] = f
+        if len(frags) < f.nfrag:
+            return False
+        entries = tuple(e for k in range(f.nfrag) for e in frags[k].entries)
+        if len(entries) != f.count:
+            versions.pop(f.version)
+            return False
+        self._complete(f.origin, tuple(sorted(entries)))
+        return True
+
+    def _complete(self, origin: int, entries: tuple[Entry, ...]) -> None:
+        self.tables[origin] = entries
+        self._partial.pop(origin, None)
+        if self.complete:
+            self._digest = digest_of(self.epoch, self.roster, self.tables)
+            self.announced[self.me] = self._digest
+            self._revouch()
+
+    def _revouch(self) -> None:
+        d = self._digest
+        self.vouched = {self.me}
+        for m, dm in self.announced.items():
+            if dm == d:
+                self.vouched.add(m)
+                self.vouched |= self._agree_of.get(m, frozenset())
+
+    @property
+    def complete(self) -> bool:
+        return len(self.tables) == len(self.roster)
+
+    @property
+    def digest(self) -> int | None:
+        return self._digest
+
+    def missing(self) -> list[int]:
+        return [v for v in self.roster if v not in self.tables]
+
+    # ---------------------------------------------------------------- agreement
+    def on_heartbeat(self, src: int, hb: Heartbeat) -> None:
+        """Record a member's announcement (same epoch only)."""
+        if hb.epoch != self.epoch or src not in self.index or hb.nroster != len(self.roster):
+            return
+        if not hb.digest:
+            return
+        self.announced[src] = hb.digest
+        self._agree_of[src] = frozenset(v for v, f in zip(self.roster, hb.agree, strict=True)
+                                        if f)
+        if self._digest is not None:
+            self._revouch()
+
+    def agreed(self) -> bool:
+        """Every table held and every member known to have announced this digest."""
+        return self._digest is not None and self.vouched >= set(self.roster)
+
+    def conflict(self) -> bool:
+        """Some member announced a different digest for this epoch: no plan can be made
+        from this epoch by everyone; a new epoch is needed."""
+        return self._digest is not None and any(
+            d != self._digest for d in self.announced.values())
+
+    def have_bits(self) -> tuple[bool, ...]:
+        return tuple(v in self.tables for v in self.roster)
+
+    def agree_bits(self) -> tuple[bool, ...]:
+        return tuple(v in self.vouched for v in self.roster)
+
+    def lacking(self, hb: Heartbeat) -> list[int]:
+        """Origins whose table this vehicle holds and the heartbeat's sender lacks."""
+        if hb.epoch != self.epoch or hb.nroster != len(self.roster):
+            return []
+        return [v for v, f in zip(self.roster, hb.have, strict=True)
+                if not f and v in self.tables]
