@@ -42,6 +42,20 @@ BETA_MODES = ("paper", "cosine")
 EDGE_MODES = ("star", "complete")
 
 
+def _rows(a, what: str) -> np.ndarray:
+    """``a`` as a finite (k, 2) float array (empty input -> (0, 2)); ValueError otherwise."""
+    arr = np.asarray(a, dtype=float)
+    if arr.size == 0:
+        return np.zeros((0, 2))
+    if arr.ndim == 1 and arr.shape == (2,):
+        arr = arr[None]
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise ValueError(f"{what} must be (k, 2) vectors, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what} must be finite")
+    return arr
+
+
 def _frozen(a) -> np.ndarray:
     a = np.array(a, dtype=float)
     a.setflags(write=False)
@@ -122,7 +136,9 @@ def _beta_of(x: np.ndarray) -> np.ndarray:
 def _unit(v) -> np.ndarray | None:
     if v is None:
         return None
-    v = np.asarray(v, dtype=float).reshape(2)
+    v = np.asarray(v, dtype=float)
+    if v.shape != (2,):
+        raise ValueError(f"e_hat must be a 2-vector, got shape {v.shape}")
     n = float(np.hypot(*v))
     return v / n if n > 0 and np.isfinite(n) else None
 
@@ -136,7 +152,7 @@ def beta(e_ij: np.ndarray, e_hat: np.ndarray | None, *, mode: str = "paper") -> 
     """
     if mode not in BETA_MODES:
         raise ValueError(f"beta mode must be one of {BETA_MODES}, got {mode!r}")
-    e = np.asarray(e_ij, dtype=float).reshape(-1, 2)
+    e = _rows(e_ij, "e_ij")
     u = _unit(e_hat)
     if u is None:
         u = _unit(e.mean(axis=0)) if len(e) else None
@@ -159,9 +175,7 @@ def alpha(d_io: np.ndarray, r: float) -> np.ndarray:
 
 def obstacle_term(obstacles: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
     """(``W_io C_i2 e_io`` (2,), alphas): sum of ``alpha_io d_io`` with ``w_io = 1`` (eq. 6)."""
-    obs = np.asarray(obstacles, dtype=float).reshape(-1, 2)
-    if not np.all(np.isfinite(obs)):
-        raise ValueError("obstacle vectors must be finite")
+    obs = _rows(obstacles, "obstacles")
     al = alpha(np.hypot(obs[:, 0], obs[:, 1]), r)
     return al @ obs if len(obs) else np.zeros(2), al
 
@@ -172,11 +186,8 @@ def errors(measured: Mapping[int, tuple[float, float]], expected: Mapping[int, t
     keys = tuple(sorted(int(o) for o in set(measured) & set(expected) if int(o) != int(own_ord)))
     if not keys:
         return keys, np.zeros((0, 2))
-    e = (np.array([measured[o] for o in keys], dtype=float)
-         - np.array([expected[o] for o in keys], dtype=float)).reshape(-1, 2)
-    if not np.all(np.isfinite(e)):
-        raise ValueError("measured and expected vectors must be finite")
-    return keys, e
+    return keys, (_rows([measured[o] for o in keys], "measured vectors")
+                  - _rows([expected[o] for o in keys], "expected vectors"))
 
 
 def stop_test(step: np.ndarray, error: np.ndarray, eps_tr: float, stop_rule: str,

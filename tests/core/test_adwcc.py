@@ -216,6 +216,20 @@ def test_no_neighbour_never_stops():
     assert not u.stop and u.neighbours == () and np.all(u.step == 0)
 
 
+@pytest.mark.parametrize("kw", [
+    dict(measured={1: (1.0, 0.0, 5.0), 2: (0.0, 1.0, 5.0)}),     # 3-vectors
+    dict(measured={1: (float("nan"), 0.0), 2: (0.0, 1.0)}),
+    dict(obstacles=np.zeros((2, 3))),
+    dict(e_hat_prev=np.ones(3)),
+])
+def test_malformed_input_is_a_clear_error(kw):
+    args = dict(own_ord=0, measured={1: (1.0, 0.0), 2: (0.0, 1.0)},
+                expected={1: (1.0, 0.0), 2: (0.0, 1.0)}, obstacles=np.zeros((0, 2)),
+                e_hat_prev=None)
+    with pytest.raises(ValueError):
+        adwcc.update(**{**args, **kw}, r=R_LEN, eps_tr=EPS)
+
+
 def test_bad_stop_rule_and_mode():
     with pytest.raises(ValueError, match="stop_rule"):
         adwcc.update(0, {1: (1.0, 0.0)}, {1: (1.0, 0.0)}, np.zeros((0, 2)), None,
