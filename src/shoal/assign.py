@@ -1,0 +1,195 @@
+"""Slot assignment: TOLC (the paper's), TOLC + uncrossing, and three exact baselines.
+
+``plan(ids, points, pattern, method)`` places the pattern by eq. 5 (:func:`shoal.tolc.pattern_pose`;
+the pattern's slot centroid sits on the centroid of the points, its +y axis on the principal
+eigenvector), assigns every vehicle a slot and returns each vehicle's straight leg
+``(d, eta)`` (Alg. 1 line 13), the number of crossing leg pairs, the total and the longest leg.
+
+Methods (DESIGN.md §5):
+
+* ``tolc`` — Alg. 1 lines 9-12 with Remark 2 (:func:`shoal.tolc.tolc_assign`), O(n log n);
+* ``tolc-uncross`` — ``tolc`` then "while two legs cross, swap their goals"
+  (:mod:`shoal.uncross`): zero crossings, total never longer;
+* ``hungarian`` — minimum total distance (``scipy.optimize.linear_sum_assignment``);
+* ``capt`` — minimum total squared distance, as in CAPT (Turpin et al. 2014);
+* ``bottleneck`` — minimum longest leg (binary search over the sorted distances with a
+  bipartite perfect-matching test), then minimum total among those.
+
+Determinism: everything is computed on the vehicles sorted by id, in the pattern frame, on
+costs snapped to ``REL_TOL`` of the set's size, so the result depends only on the geometry
+(and on ids for exact ties): the same vehicle gets the same slot whatever the listing order
+and after any translation + rotation of all points (the slots move with them).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import maximum_bipartite_matching
+from scipy.spatial.distance import cdist
+
+from .geometry import count_crossings
+from .ids import VehicleId
+from .pattern import Pattern
+from .tolc import (
+    REL_TOL,
+    from_pattern_frame,
+    pattern_pose,
+    snap,
+    to_pattern_frame,
+    tolc_assign,
+)
+from .uncross import uncross
+
+METHODS = ("tolc", "tolc-uncross", "hungarian", "capt", "bottleneck")
+#: the exact methods build an n x n cost matrix; beyond this they are refused (memory, time)
+EXACT_MAX = 6000
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """Who goes where: slots in the INPUT frame (row = ord), each vehicle's straight leg."""
+
+    ids: tuple[VehicleId, ...]
+    ord_of: Mapping[VehicleId, int]
+    slots: np.ndarray
+    parent: tuple[int | None, ...]
+    origin: np.ndarray
+    axis_deg: float
+    legs: Mapping[VehicleId, tuple[float, float]]
+    crossings: int
+    total: float
+    longest: float
+    method: str = "tolc"
+    id_of_ord: tuple[VehicleId, ...] = ()
+
+    def slot_of(self, vid: VehicleId) -> np.ndarray:
+        """The slot position (input frame) of vehicle ``vid``."""
+        return self.slots[self.ord_of[vid]]
+
+    def parent_id(self, vid: VehicleId) -> VehicleId | None:
+        """The vehicle holding the parent slot of ``vid``'s slot (None for the leader)."""
+        p = self.parent[self.ord_of[vid]]
+        return None if p is None else self.id_of_ord[p]
+
+
+def _validate(ids: Sequence[VehicleId], points: np.ndarray, method: str) -> np.ndarray:
+    if method not in METHODS:
+        raise ValueError(f"unknown assignment method {method!r}; known: {', '.join(METHODS)}")
+    p = np.asarray(points, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 2:
+        raise ValueError(f"points must have shape (n, 2), got {p.shape}")
+    if len(p) == 0:
+        raise ValueError("no vehicles: need at least one position")
+    if len(ids) != len(p):
+        raise ValueError(f"{len(ids)} ids but {len(p)} positions")
+    bad = np.flatnonzero(~np.isfinite(p).all(axis=1))
+    if len(bad):
+        raise ValueError(f"non-finite position for id {ids[int(bad[0])]}")
+    seen: set[int] = set()
+    for v in ids:
+        if int(v) in seen:
+            raise ValueError(f"duplicate id {v}")
+        seen.add(int(v))
+    if method in ("hungarian", "capt", "bottleneck") and len(p) > EXACT_MAX:
+        raise ValueError(f"{method} needs an n x n cost matrix: n={len(p)} exceeds {EXACT_MAX}")
+    return p
+
+
+def bottleneck_assign(cost: np.ndarray) -> np.ndarray:
+    """Minimise the largest ``cost`` of the assignment, then the sum among those.
+
+    Binary search over the sorted distinct costs; feasibility of a threshold = a perfect
+    matching in the bipartite graph of the admissible edges (Hopcroft-Karp, scipy)."""
+    n = len(cost)
+    values = np.unique(cost)
+    floor = max(cost.min(axis=1).max(), cost.min(axis=0).max())   # every row/column needs an edge
+    lo, hi = int(np.searchsorted(values, floor)), len(values) - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        match = maximum_bipartite_matching(csr_matrix(cost <= values[mid]), perm_type="column")
+        if np.all(match >= 0):
+            hi = mid
+        else:
+            lo = mid + 1
+    limit = values[lo]
+    big = float(n) * float(cost.max()) + 1.0
+    rows, cols = linear_sum_assignment(np.where(cost <= limit, cost, big))
+    perm = np.empty(n, dtype=np.int64)
+    perm[rows] = cols
+    return perm
+
+
+def _assign(method: str, p: np.ndarray, f: np.ndarray, keys: np.ndarray) -> np.ndarray:
+    """perm[i] = ord of (sorted) vehicle i; p, f in the pattern frame."""
+    if method in ("tolc", "tolc-uncross"):
+        perm = tolc_assign(p, f, keys)
+        return uncross(p, f, perm)[0] if method == "tolc-uncross" else perm
+    scale = max(float(np.sqrt(np.mean(p**2))), float(np.sqrt(np.mean(f**2))), 1e-300)
+    tol = REL_TOL * scale
+    dist = snap(cdist(p, f), tol)                  # integers on the tol grid: exact ties
+    if method == "capt":
+        cost = snap(cdist(p, f, "sqeuclidean"), tol * scale)
+    elif method == "hungarian":
+        cost = dist
+    else:
+        return bottleneck_assign(dist)
+    rows, cols = linear_sum_assignment(cost)
+    perm = np.empty(len(p), dtype=np.int64)
+    perm[rows] = cols
+    return perm
+
+
+def _heading_deg(v: np.ndarray) -> np.ndarray:
+    """Compass heading of each row vector (deg, 0 = +x, CCW) in [0, 360); 0 for a zero vector."""
+    deg = np.degrees(np.arctan2(v[:, 1], v[:, 0])) % 360.0
+    return np.where(np.hypot(v[:, 0], v[:, 1]) > 0, deg, 0.0)
+
+
+def plan(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pattern,
+         method: str = "tolc") -> Plan:
+    """Place ``pattern`` on ``points`` (eq. 5) and assign slots by ``method`` (module doc)."""
+    p = _validate(ids, points, method)
+    ids = tuple(VehicleId(int(v)) for v in ids)
+    n = len(p)
+    order = np.argsort(np.asarray(ids, dtype=np.int64), kind="stable")
+    sorted_ids = np.asarray(ids, dtype=np.int64)[order]
+    ps = p[order]
+    origin, axis = pattern_pose(ps, keys=sorted_ids)
+    slots = pattern.slots(n)
+    f = slots.xy - slots.xy.mean(axis=0)           # slot centroid on the points' centroid
+    ppf = to_pattern_frame(ps, origin, axis)
+    perm_sorted = _assign(method, ppf, f, sorted_ids)
+    perm = np.empty(n, dtype=np.int64)
+    perm[order] = perm_sorted
+    slots_in = from_pattern_frame(f, origin, axis)
+    slots_in.setflags(write=False)
+    vec = slots_in[perm] - p
+    d = np.hypot(vec[:, 0], vec[:, 1])
+    eta = _heading_deg(vec)
+    id_of_ord = [VehicleId(0)] * n
+    for v, o in zip(ids, perm.tolist(), strict=True):
+        id_of_ord[o] = v
+    origin = np.array(origin, dtype=float)
+    origin.setflags(write=False)
+    return Plan(
+        ids=ids,
+        ord_of=MappingProxyType(dict(zip(ids, perm.tolist(), strict=True))),
+        slots=slots_in,
+        parent=slots.parent,
+        origin=origin,
+        axis_deg=math.degrees(axis) % 360.0,
+        legs=MappingProxyType({v: (float(a), float(b))
+                               for v, a, b in zip(ids, d, eta, strict=True)}),
+        crossings=count_crossings(ppf, f[perm_sorted]),
+        total=float(d.sum()),
+        longest=float(d.max()),
+        method=method,
+        id_of_ord=tuple(id_of_ord),
+    )

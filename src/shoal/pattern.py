@@ -1,0 +1,109 @@
+"""Formation patterns: where the slots are and who follows whom.
+
+The pyramid of the paper (Fig. 1, after Wang et al. 2019), as DESIGN.md §4 reads it: layer 1
+is the leader at the apex, layer ``l`` holds ``l`` slots; a child sits ``d_e`` from its parent
+at ``phi_e`` off the parent's backward axis.  Every child but the right end of its layer has
+its parent at its right-front; the right end uses its left-front parent.  Layer ``l``
+(1-based), position ``k`` (0-based) lies at
+
+    x = (2k - (l - 1)) d_e sin(phi_e),   y = -(l - 1) d_e cos(phi_e)
+
+in the *pattern frame*: apex at (0, 0), +y pointing from the formation toward the apex, +x
+to the apex's right (y turned 90 deg clockwise).  A partial last layer of ``m < l`` slots
+takes positions ``k0 .. k0 + m - 1`` with ``k0 = floor((l - m) / 2)``: as central as the
+lattice allows, and every child still sits exactly at ``d_e, phi_e`` from its parent (none of
+them is a right end, so all use the right-front parent, which always exists).
+
+``ord`` numbers the slots from the apex, layer by layer, left to right; ``Slots.xy`` row ``o``
+is slot ``ord = o``.  Patterns are an interface (:class:`Pattern`) so another shape can be
+added: anything with ``slots(n) -> Slots``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+KINDS = ("pyramid",)
+
+
+@dataclass(frozen=True, eq=False)
+class Slots:
+    """Slot positions (pattern frame, row = ord) and each slot's parent ord (None: leader)."""
+
+    xy: np.ndarray
+    parent: tuple[int | None, ...]
+    #: (layer, position) of each ord, 1-based layer, 0-based position
+    cell: tuple[tuple[int, int], ...] = field(default=())
+
+    def __post_init__(self):
+        xy = np.array(self.xy, dtype=float).reshape(-1, 2)
+        xy.setflags(write=False)
+        object.__setattr__(self, "xy", xy)
+        if len(self.parent) != len(xy):
+            raise ValueError(f"{len(xy)} slots but {len(self.parent)} parents")
+
+    def __len__(self) -> int:
+        return len(self.xy)
+
+
+class Pattern(Protocol):
+    """A formation shape: ``slots(n)`` for any ``n >= 1``."""
+
+    def slots(self, n: int) -> Slots: ...
+
+
+def layer_cells(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(layer, position) of every ord of an ``n``-slot pyramid, vectorised (DESIGN.md §4)."""
+    if n < 1:
+        raise ValueError(f"a pattern needs at least one slot, got n={n}")
+    ords = np.arange(n)
+    # layer l (1-based) starts at ord l(l-1)/2; invert the triangular numbers
+    layer = np.floor((1.0 + np.sqrt(1.0 + 8.0 * ords)) / 2.0).astype(np.int64)
+    layer -= (layer * (layer - 1) // 2) > ords          # guard against sqrt rounding
+    layer += ((layer + 1) * layer // 2) <= ords
+    pos = ords - layer * (layer - 1) // 2
+    last = layer[-1]
+    m = n - last * (last - 1) // 2                        # slots in the last layer
+    if m < last:                                          # partial last layer: centre it
+        pos = pos + np.where(layer == last, (last - m) // 2, 0)
+    return layer, pos
+
+
+@dataclass(frozen=True)
+class Pyramid:
+    """The paper's pyramid (Fig. 1): spacing ``d_e`` (m), angle ``phi_e`` (radians)."""
+
+    d_e: float
+    phi_e: float
+
+    def __post_init__(self):
+        if not (math.isfinite(self.d_e) and self.d_e > 0):
+            raise ValueError(f"d_e must be a positive finite distance, got {self.d_e!r}")
+        if not (0.0 < self.phi_e < math.pi / 2):
+            raise ValueError(f"phi_e must lie in (0, pi/2) radians, got {self.phi_e!r}")
+
+    def slots(self, n: int) -> Slots:
+        layer, pos = layer_cells(int(n))
+        sx = self.d_e * math.sin(self.phi_e)
+        cy = self.d_e * math.cos(self.phi_e)
+        xy = np.column_stack([(2 * pos - (layer - 1)) * sx, -(layer - 1) * cy])
+        index = {(int(l_), int(k)): o for o, (l_, k) in enumerate(zip(layer, pos, strict=True))}
+        parent: list[int | None] = [None]
+        for l_, k in zip(layer[1:], pos[1:], strict=True):
+            # right-front parent (l-1, k), except the right end of a full layer: left-front (l-1, k-1)
+            parent.append(index[(int(l_) - 1, int(k) - 1 if k == l_ - 1 else int(k))])
+        cells = tuple((int(a), int(b)) for a, b in zip(layer, pos, strict=True))
+        return Slots(xy=xy, parent=tuple(parent), cell=cells)
+
+
+def make_pattern(kind: str, d_e: float, phi_e_deg: float) -> Pattern:
+    """The pattern ``kind`` (only "pyramid") with spacing ``d_e`` and angle ``phi_e_deg``."""
+    if kind != "pyramid":
+        raise ValueError(f"unknown pattern kind {kind!r}; known: {', '.join(KINDS)}")
+    if not (math.isfinite(phi_e_deg) and 0.0 < phi_e_deg < 90.0):
+        raise ValueError(f"phi_e must lie in (0, 90) degrees, got {phi_e_deg!r}")
+    return Pyramid(d_e=float(d_e), phi_e=math.radians(phi_e_deg))
