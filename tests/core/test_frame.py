@@ -216,3 +216,14 @@ def test_robust_fixed_scale_in_metres():
     huge = frame.solve(t, robust=True, f_scale=1e6)    # threshold above every residual = LSQ
     assert _max_shift(huge, frame.solve(t), truth) < 1e-9
     assert huge.downweighted == ()
+
+
+def test_misread_onto_an_unknown_id_is_a_harmless_leaf():
+    truth, edges = geometric_swarm(4, 12)
+    t = tables_of(truth, edges, 0.05, stream(4, "leaf"))
+    ref = frame.solve(t, members=list(truth))
+    t2 = {i: list(rows) for i, rows in t.items()}
+    t2[min(t2)].append((VehicleId(99), 3.0, -2.0))
+    sol = frame.solve(t2, members=list(truth))
+    assert _max_shift(sol, ref, truth) < 1e-9 and sol.residuals[(min(t2), 99)] < 1e-9
+    assert sol.positions[99] == pytest.approx(np.add(sol.positions[min(t2)], (3.0, -2.0)))
