@@ -125,6 +125,34 @@ def format_plan(s: sc.Scenario, specs: list[ProcSpec], out: Path, run: str, port
     return "\n".join(lines)
 
 
+# ------------------------------------------------------------------------ the bus
+def bus_keys(run: str, count: int) -> list[str]:
+    """The recorder's subscriptions: the exact keys each publisher's ACL rules name.
+
+    A publisher learns that someone listens only from subscriber declarations its ACL
+    lets through; a router rule naming ``agent/i/status`` hides a ``shoal/RUN/**``
+    subscriber from vehicle i, whose declared publisher then sends nothing after its
+    first sample.  Subscribing to the exact keys (and the world's own wildcards) keeps
+    the recorder visible to every publisher; a catch-all ``**`` subscriber records
+    anything else (samples on these keys are skipped there, so none is recorded twice).
+    """
+    out = [f"{keys.prefix(run)}/world/**", keys.agent_wildcard(run, "sense"),
+           keys.agent_wildcard(run, "rx"), keys.ctl(run)]
+    for i in range(1, count + 1):
+        out += [keys.agent(run, i, k) for k in keys.AGENT_KINDS_OUT]
+    return out
+
+
+def is_bus_key(run: str, count: int, key: str) -> bool:
+    """True if ``key`` is delivered by one of :func:`bus_keys`' subscriptions."""
+    p = keys.prefix(run)
+    if key == keys.ctl(run) or key.startswith(f"{p}/world/"):
+        return True
+    parsed = keys.parse_agent(key)
+    return parsed is not None and key.startswith(p + "/") and (
+        parsed[1] in keys.AGENT_KINDS_IN or int(parsed[0]) <= count)
+
+
 # ------------------------------------------------------------------------ the run
 class Interrupt:
     """SIGINT / SIGTERM to the launcher set a flag; the loops check it."""
@@ -152,12 +180,13 @@ class Interrupt:
 class Launch:
     """One run: processes, the launcher's zenoh session, the recorder, the state."""
 
-    def __init__(self, args, s: sc.Scenario, out: Path, port: int, run: str, acl: bool):
+    def __init__(self, args, s: sc.Scenario, out: Path, port: int, run: str,
+                 creds: dict[str, str] | None):
         self.args, self.s, self.out, self.port, self.run = args, s, out, port, run
-        self.acl = acl
+        self.acl = creds is not None
         self.endpoint = f"tcp/127.0.0.1:{port}"
         self.state = RunState(run, s.swarm.count)
-        self.sup = Supervisor(out / "logs")
+        self.sup = Supervisor(out / "logs", secrets=tuple(creds.values()) if creds else ())
         n = s.swarm.count
         self.ready_timeout = args.ready_timeout or (20.0 + 0.5 * n)
         tty = {"auto": None, "always": True, "never": False}[args.progress]
@@ -185,8 +214,10 @@ class Launch:
         self.session = zenoh.open(zconf.build(zenoh.Config, ns))
         self.recorder = Recorder(self.out / "run.mcap", {
             "run": self.run, "scenario": self.s.name, "seed": self.s.seed})
-        self.bus = self.session.declare_subscriber(
-            keys.everything(self.run), zenoh.handlers.FifoChannel(1 << 20))
+        self.buses = [self.session.declare_subscriber(k, zenoh.handlers.FifoChannel(1 << 18))
+                      for k in bus_keys(self.run, self.s.swarm.count)]
+        self.catch_all = self.session.declare_subscriber(
+            keys.everything(self.run), zenoh.handlers.FifoChannel(1 << 18))
         self.live = self.session.liveliness().declare_subscriber(
             keys.alive(self.run, "**"), zenoh.handlers.FifoChannel(4096), history=True)
         self.token = self.session.liveliness().declare_token(keys.alive(self.run, "recorder"))
@@ -207,15 +238,24 @@ class Launch:
             self.state.liveliness(str(sample.key_expr), sample.kind == self._put_kind)
             n += 1
         wall_ns = time.time_ns()
+        for sub in self.buses:
+            n += self._drain_one(sub, limit, wall_ns, skip_known=False)
+        n += self._drain_one(self.catch_all, limit, wall_ns, skip_known=True)
+        return n
+
+    def _drain_one(self, sub, limit: int, wall_ns: int, skip_known: bool) -> int:
+        n = 0
         while n < limit:
-            sample = self.bus.try_recv()
+            sample = sub.try_recv()
             if sample is None:
                 break
+            n += 1
             key = str(sample.key_expr)
+            if skip_known and is_bus_key(self.run, self.s.swarm.count, key):
+                continue  # already delivered by its specific subscriber
             msg = self.recorder.record_sample(key, sample.payload.to_bytes(), wall_ns)
             if msg is not None:
                 self.state.feed(key, msg)
-            n += 1
         return n
 
     # ------------------------------------------------------------- stages
@@ -353,8 +393,9 @@ class Launch:
 
     def close_session(self) -> None:
         if self.session is not None:
-            for closer in (self.token.undeclare, self.bus.undeclare, self.live.undeclare,
-                           self.session.close):
+            closers = [self.token.undeclare, self.catch_all.undeclare, self.live.undeclare]
+            closers += [b.undeclare for b in self.buses] + [self.session.close]
+            for closer in closers:
                 try:
                     closer()
                 except Exception:
@@ -416,7 +457,7 @@ def execute(args, s: sc.Scenario, out: Path) -> int:
         creds = acl.make_credentials(s.swarm.count)
         acl.write_auth_dir(out / "auth", creds)
     specs = plan(s, out, port, run, creds)
-    launch = Launch(args, s, out, port, run, acl=creds is not None)
+    launch = Launch(args, s, out, port, run, creds)
     code = EXIT_OK
     with launch.interrupted:
         try:
@@ -434,7 +475,7 @@ def execute(args, s: sc.Scenario, out: Path) -> int:
         finally:
             launch.progress.close()
             launch.stop_all()
-    converged = launch.state.complete() and launch.end_reason == "formation complete"
+    converged = launch.end_reason == "formation complete"  # decided while everyone was live
     summary = None
     try:
         summary = finish(launch, wall0, converged)

@@ -26,7 +26,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from shoal import assign, metrics, pattern
+from shoal import metrics, pattern
 from shoal import scenario as sc
 from shoal.ids import VehicleId, vehicle_ids
 
@@ -61,6 +61,8 @@ def final_poses(state: RunState, initial: dict,
 
 def lower_bound(s: sc.Scenario, initial: dict) -> tuple[float, dict]:
     """``t_lb`` and its parts (see the module docstring)."""
+    from shoal import assign
+
     ids = [VehicleId(i) for i in sorted(initial)]
     pts = np.array([initial[i][:2] for i in ids], float)
     pat = pattern.make_pattern(s.pattern.kind, s.pattern.d_e, s.pattern.phi_e_deg)
@@ -173,7 +175,10 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
         if tracks else {}
     t_end = state.t
     durations = state.phase_durations(t_end)
-    t_lb, lb_parts = lower_bound(s, initial)
+    try:
+        t_lb, lb_parts = lower_bound(s, initial)
+    except (ImportError, ValueError) as e:  # say so; never lose the rest of the summary
+        t_lb, lb_parts = None, {"error": f"{type(e).__name__}: {e}"}
     t_cvg = state.t_cvg() if converged else None
     vehicles = []
     for vid in (int(v) for v in vehicle_ids(s.swarm.count)):
@@ -216,7 +221,7 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
         "t_cvg_s": t_cvg,
         "t_lb_s": t_lb,
         "t_lb_parts": lb_parts,
-        "t_cvg_over_t_lb": (t_cvg / t_lb) if t_cvg is not None and t_lb > 0 else None,
+        "t_cvg_over_t_lb": (t_cvg / t_lb) if t_cvg is not None and t_lb else None,
         "epoch": epoch,
         "members": members,
         "pattern": {"kind": s.pattern.kind, "d_e": s.pattern.d_e,

@@ -43,6 +43,7 @@ class Child:
     exit_code: int | None = None
     ended_wall: float | None = None
     signalled: list[str] = field(default_factory=list)
+    secrets: tuple[str, ...] = ()
 
     @property
     def name(self) -> str:
@@ -65,7 +66,10 @@ class Child:
             lines = self.err_path.read_text(errors="replace").strip().splitlines()
         except OSError:
             return ""
-        return " | ".join(lines[-n:])
+        text = " | ".join(lines[-n:])
+        for secret in self.secrets:  # a child may echo its command line (passwords)
+            text = text.replace(secret, "<secret>")
+        return text
 
     def record(self) -> dict:
         code = self.poll()
@@ -87,9 +91,11 @@ def describe_exit(code: int | None) -> str:
 class Supervisor:
     """Owns every child process of a run; :meth:`shutdown` leaves none behind."""
 
-    def __init__(self, log_dir: Path, env: dict[str, str] | None = None):
+    def __init__(self, log_dir: Path, env: dict[str, str] | None = None,
+                 secrets: tuple[str, ...] = ()):
         self.log_dir = Path(log_dir)
         self.env = env
+        self.secrets = tuple(x for x in secrets if x)
         self.children: list[Child] = []
 
     def start(self, spec: ProcSpec) -> Child:
@@ -100,7 +106,7 @@ class Supervisor:
             popen = subprocess.Popen(
                 list(spec.argv), stdin=subprocess.DEVNULL, stdout=out, stderr=err,
                 start_new_session=True, env=self.env, close_fds=True)
-        child = Child(spec, popen, out_path, err_path, time.monotonic())
+        child = Child(spec, popen, out_path, err_path, time.monotonic(), secrets=self.secrets)
         self.children.append(child)
         return child
 
@@ -182,6 +188,9 @@ class Supervisor:
             done.update(c.pid for c in batch)
         self.stop([c for c in self.children if c.pid not in done], timeout)
 
+    def redact(self, argv) -> list[str]:
+        return ["<secret>" if a in self.secrets else a for a in argv]
+
     def records(self) -> list[dict]:
         return [c.record() for c in self.children]
 
@@ -190,5 +199,6 @@ class Supervisor:
         import json
 
         path.write_text(json.dumps(
-            [{"name": c.name, "pid": c.pid, "argv": list(c.spec.argv)} for c in self.children],
+            [{"name": c.name, "pid": c.pid, "argv": self.redact(c.spec.argv)}
+             for c in self.children],
             indent=1) + "\n")
