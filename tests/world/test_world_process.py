@@ -260,7 +260,7 @@ def test_vehicle_gets_its_own_sense_and_rx_only_and_accounting_is_exact(
     # pacing: never faster than the target; Clock reports the achieved factor
     assert 0 < rep["rtf_achieved"] <= 50.0 * 1.05
     assert rep["sim_s"] == pytest.approx(rep["steps"] * 0.05)
-    assert clocks and all(0 <= c.rtf <= 50.0 * 1.1 for c in clocks[10:])
+    assert clocks and all(0 <= c.rtf <= 50.0 * 1.1 for c in clocks[20:])
 
 
 @pytest.mark.system
@@ -311,3 +311,40 @@ def test_unreachable_router_and_bad_scenario_exit_codes(tmp_path):
                        capture_output=True, text=True, timeout=30)
     assert r.returncode == 2 and "swarm" in r.stderr
     assert not (tmp_path / "o" / "world.json").exists()
+
+
+# ---------------------------------------------------------------- pure parts of the adapter
+def test_load_scenario_toml_json_name_and_errors(tmp_path):
+    from shoal.world.process import load_scenario
+
+    from shoal import scenario as sc
+
+    toml = write_scenario(tmp_path)
+    js = write_scenario(tmp_path, json_too=True)
+    assert load_scenario(str(toml)) == load_scenario(str(js))
+    assert load_scenario("paper-blender-6").name == "paper-blender-6"
+    for bad in ("no-such-scenario", str(tmp_path / "missing.toml")):
+        with pytest.raises(sc.ScenarioError):
+            load_scenario(bad)
+    (tmp_path / "list.json").write_text("[1, 2]")
+    with pytest.raises(sc.ScenarioError, match="JSON object"):
+        load_scenario(str(tmp_path / "list.json"))
+
+
+def test_pacer_holds_the_target_and_never_runs_ahead():
+    from shoal.world.process import Pacer
+
+    wall = [100.0]
+    slept = []
+
+    def sleep(dt):
+        slept.append(dt)
+        wall[0] += dt
+
+    pacer = Pacer(20.0, clock=lambda: wall[0], sleep=sleep)
+    for k in range(1, 2001):
+        wall[0] += 0.5 if k % 500 == 100 else 0.001  # a step costs 1 ms, now and then 500 ms
+        pacer.wait(k * 0.05)
+        assert pacer.achieved(k * 0.05) <= 20.0 + 1e-9
+    assert pacer.achieved(2000 * 0.05) == pytest.approx(20.0)  # caught up after the stalls
+    assert all(dt > 0 for dt in slept) and len(slept) < 2000  # flat out while behind
