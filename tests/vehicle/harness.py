@@ -201,7 +201,9 @@ class Harness:
         self.started: set[int] = set()
         self.dead: set[int] = set()
         self._next_sense = {v: 0.0 for v in self.ids}
-        self.raised: list[BaseException] = []
+        self._make = make
+        #: every plan any vehicle made: (vid, EpochPlan), in the order they were made
+        self.plans: list[tuple[int, object]] = []
 
     # -------------------------------------------------------------- plumbing
     def positions(self) -> dict[int, tuple[float, float]]:
@@ -210,7 +212,13 @@ class Harness:
     def feed(self, vid: int, event) -> None:
         if vid in self.dead or vid not in self.started:
             return
-        for a in self.vehicles[vid].handle(event, self.t):
+        veh = self.vehicles[vid]
+        before = getattr(veh, "plan", None)
+        actions = veh.handle(event, self.t)
+        plan = getattr(veh, "plan", None)
+        if plan is not None and plan is not before:
+            self.plans.append((vid, plan))
+        for a in actions:
             if isinstance(a, SendCmd):
                 assert a.cmd.src == vid
                 self.world.command(vid, a.cmd, self.t)
@@ -224,6 +232,19 @@ class Harness:
 
     def kill(self, vid: int) -> None:
         self.dead.add(vid)
+
+    def restart(self, vid: int) -> None:
+        """The vehicle's process restarts: a fresh state machine, same body, same seed."""
+        self.vehicles[vid] = self._make(vid)
+        self.timers[vid] = {}
+        self.feed(vid, SenseEvent(self.world.sense(vid, self.t, None)))
+        self.feed(vid, Start())
+
+    def plans_by_epoch(self) -> dict:
+        out: dict = {}
+        for vid, p in self.plans:
+            out.setdefault(p.epoch, []).append((vid, p))
+        return out
 
     def inject(self, vid: int, src: int, payload: bytes) -> None:
         """Deliver an arbitrary payload to ``vid`` as if ``src`` had sent it."""

@@ -40,7 +40,7 @@ from .events import (
     Transmit,
 )
 from .membership import Membership, newer
-from .motion import MotionContext, mission
+from .motion import MotionContext, control_loop, mission
 from .planning import Algorithms, EpochPlan, default_algorithms, make_plan
 from .radio import CONTROL, DATA, TxQueue
 from .scan import ScanResult, scan
@@ -95,7 +95,6 @@ class Vehicle:
         self._joiners: set[int] = set()
         self._seen_joins: set[tuple[int, int]] = set()
         self._announce: bytes | None = None
-        self.lost_seen: set[int] = set()
         self.note = ""
 
     # ================================================================ entry point
@@ -178,7 +177,8 @@ class Vehicle:
             slot=tuple(plan.slot[self.vid]) if mine else None,
             axis_deg=plan.axis_deg if plan is not None else None,
             members=tuple(plan.members) if plan is not None else tuple(self.roster),
-            lost=tuple(sorted(self.lost_seen)),
+            lost=tuple(sorted((set(self.ids) - set(self.roster))
+                              | set(self.members.lost(self.roster, self.now)))),
             hampered=bool(ctx and ctx.hampered), escapes=ctx.escapes if ctx else 0,
             loops=ctx.loops if ctx else 0,
             counters={k: int(v) for k, v in sorted(self.counters.items())},
@@ -255,11 +255,31 @@ class Vehicle:
             self._set_phase("lost")
             return
         self._set_phase("plan")
-        self.ctx = MotionContext(
+        self.ctx = self._context(plan)
+        self.driver.run(mission(self.ctx), self._mission_done, self.now)
+
+    def adopt_plan(self, plan: EpochPlan, now: float, loop: str | None = None) -> list:
+        """Skip scan and share and run ``plan`` (for benches and controller tests): the
+        whole mission, or only the ``loop`` "adwcc" | "consensus" from the current spot."""
+        self.now = max(self.now, float(now))
+        self._out = []
+        self.started = True
+        self.epoch, self.roster, self.sharing = plan.epoch, tuple(plan.members), None
+        self.plan = self.plans[plan.epoch] = plan
+        self.members.grace(self.roster, self.now)
+        self._odo[:] = 0.0
+        self.ctx = self._context(plan)
+        proc = mission(self.ctx) if loop is None else control_loop(self.ctx, loop)
+        self.driver.run(proc, self._mission_done, self.now)
+        self._flush()
+        out, self._out = self._out, []
+        return out
+
+    def _context(self, plan: EpochPlan) -> MotionContext:
+        return MotionContext(
             me=self.vid, plan=plan, sc=self.sc, algo=self.algo, compass=lambda: self._compass,
             position=lambda: np.asarray(plan.positions[self.vid]) + self._odo,
             set_phase=self._set_phase)
-        self.driver.run(mission(self.ctx), self._mission_done, self.now)
 
     def _mission_done(self, outcome: str) -> None:
         self.outcome = outcome
@@ -401,7 +421,6 @@ class Vehicle:
         if self.phase == "rejoin":
             return
         lost = self.members.lost(self.roster, self.now)
-        self.lost_seen |= set(lost)
         if lost and self._coordinating():
             self._soon("open", (OPEN_DELAY, OPEN_DELAY))
 

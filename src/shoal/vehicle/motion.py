@@ -185,11 +185,15 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
             step = ctx.slot - ctx.position()
             err = float(np.hypot(*step))
             if err < eps:
+                ctx.log.append(f"loop {ctx.loops}: nobody in view, at the dead-reckoned slot")
                 return "arrived"
         elif u.stop:
             ctx.last_error = err
+            ctx.log.append(f"loop {ctx.loops}: stop, err {err:.3f} sees {list(u.neighbours)}")
             return "arrived"
         ctx.last_error = err
+        ctx.log.append(f"loop {ctx.loops}: sees {list(u.neighbours)} err {err:.3f} "
+                       f"step {float(np.hypot(*step)):.3f}")
         near = bool(len(obst)) and float(np.min(np.hypot(obst[:, 0], obst[:, 1]))) \
             < 2 * sc.strategy.clearance_m
         if prog.observe(err, step, near):

@@ -6,6 +6,8 @@ members announced, and who is known to agree with this vehicle's digest.
 
 Safety rules (argued in docs/protocol.md):
 
+* A vehicle's own table comes only from its own scan in this incarnation (never from a
+  peer's copy), so a restarted vehicle cannot plan from where it used to be.
 * A table is identified by (origin, epoch, version).  Once a vehicle holds a complete table
   of an origin for an epoch it never replaces it (first complete version wins), so each
   vehicle holds at most one set per epoch and announces at most one digest per epoch.
@@ -70,8 +72,9 @@ class Sharing:
 
     def add_fragment(self, f: TabFragment) -> bool:
         """Take one fragment; True when it completed a table this vehicle did not hold."""
-        if f.epoch != self.epoch or f.origin not in self.index:
-            return False
+        if f.epoch != self.epoch or f.origin not in self.index or f.origin == self.me:
+            return False  # never take the own table from others: a restarted vehicle's
+            # old table describes where it was, not where it is
         if f.origin in self.tables:
             self.duplicates += 1
             return False
