@@ -128,10 +128,12 @@ def bottleneck_assign(cost: np.ndarray) -> np.ndarray:
 
 def _assign(method: str, p: np.ndarray, f: np.ndarray, keys: np.ndarray) -> np.ndarray:
     """perm[i] = ord of (sorted) vehicle i; p, f in the pattern frame."""
+    if len(p) == 1:
+        return np.zeros(1, dtype=np.int64)
     if method in ("tolc", "tolc-uncross"):
         perm = tolc_assign(p, f, keys)
         return uncross(p, f, perm)[0] if method == "tolc-uncross" else perm
-    scale = max(float(np.sqrt(np.mean(p**2))), float(np.sqrt(np.mean(f**2))), 1e-300)
+    scale = max(float(np.sqrt(np.mean(p**2))), float(np.sqrt(np.mean(f**2))), 1e-12)
     tol = REL_TOL * scale
     dist = snap(cdist(p, f), tol)                  # integers on the tol grid: exact ties
     if method == "capt":

@@ -69,7 +69,7 @@ def legs_cross(a0, a1, b0, b1, eps: float) -> np.ndarray:
     on_a = (la > eps) & (s1 == 0) & (s2 == 0)            # b's endpoints on a's line
     on_b = ~on_a & (lb > eps) & (s3 == 0) & (s4 == 0)    # a's endpoints on b's line
     collinear = on_a | on_b
-    general = ~collinear & (s1 * s2 <= 0) & (s3 * s4 <= 0)
+    general = ~collinear & ((la > eps) | (lb > eps)) & (s1 * s2 <= 0) & (s3 * s4 <= 0)
     # collinear case in 1-D along the carrying line
     ux = np.where(on_a, ax, bx) / np.where(on_a, la, np.maximum(lb, 1e-300))
     uy = np.where(on_a, ay, by) / np.where(on_a, la, np.maximum(lb, 1e-300))
