@@ -77,11 +77,14 @@ def _rule(rid: str, messages, flows, key_exprs) -> dict[str, Any]:
 def _vehicle_rules(run: str, i: int) -> list[dict[str, Any]]:
     out_keys = [keys.agent(run, i, k) for k in keys.AGENT_KINDS_OUT]
     in_keys = [keys.agent(run, i, k) for k in keys.AGENT_KINDS_IN]
+    # the subscriptions its publishers must be told about: exact (recorder) and the world's
+    # wildcards; without them a declared publisher believes nobody listens and sends nothing
+    listeners = out_keys + [keys.agent_wildcard(run, k) for k in keys.AGENT_KINDS_OUT]
     v = vehicle_user(i)
     return [
-        # its own outputs: publish, and learn that the world listens (write-side filtering)
+        # its own outputs: publish, and learn who listens (zenoh's write-side filtering)
         _rule(f"{v}-pub", ["put"], ["ingress"], out_keys),
-        _rule(f"{v}-pub-match", ["declare_subscriber"], ["egress"], out_keys),
+        _rule(f"{v}-pub-match", ["declare_subscriber"], ["egress"], listeners),
         # its own inputs: subscribe and receive
         _rule(f"{v}-sub", ["declare_subscriber"], ["ingress"], in_keys),
         _rule(f"{v}-recv", ["put"], ["egress"], in_keys),

@@ -72,6 +72,10 @@ def test_generated_rules_confine_each_vehicle_to_its_own_keys(tmp_path):
         own.add(keys.alive(RUN, f"agent/{i}"))
         for rid in pol["rules"]:
             r = rules[rid]
+            if r["messages"] == ["declare_subscriber"] and r["flows"] == ["egress"]:
+                # only a notice that someone listens to what it may publish, no data
+                assert {k.rsplit("/", 1)[1] for k in r["key_exprs"]} <= {"cmd", "tx", "status"}
+                continue
             assert set(r["key_exprs"]) <= own, (subject, r)
             assert not any("*" in k for k in r["key_exprs"])
             if "put" in r["messages"] and "ingress" in r["flows"]:  # what it may publish
@@ -145,6 +149,36 @@ def test_rogue_vehicle_cannot_spoof_or_eavesdrop(secured_router):
         # nothing of truth or vehicle 3's rx reached the rogue, even through "**"
         assert not [m for m in peeked if m[1] in (b"truth", b"rx3")]
         assert (keys.world(RUN, "truth"), b"truth") in got_l  # the launcher may read truth
+
+
+@pytest.mark.system
+def test_declared_publishers_reach_wildcard_subscribers(secured_router):
+    """zenoh filters on the writer's side: a vehicle's declared publisher sends only if
+    the ACL lets it learn of a matching subscriber.  The world subscribes with wildcards
+    and no exact-key subscriber (recorder) is present here."""
+    zenoh = pytest.importorskip("zenoh")
+    ep, creds = secured_router
+    fifo = zenoh.handlers.FifoChannel
+    with open_client(zenoh, ep, "world", creds["world"]) as world, \
+            open_client(zenoh, ep, "launcher", creds["launcher"]) as launcher, \
+            open_client(zenoh, ep, "vehicle4", creds["vehicle4"]) as v4:
+        w_subs = [world.declare_subscriber(keys.agent_wildcard(RUN, k), fifo(100))
+                  for k in ("cmd", "tx")]
+        status = launcher.declare_subscriber(keys.agent_wildcard(RUN, "status"), fifo(100))
+        w_pubs = [world.declare_publisher(keys.agent(RUN, 4, k)) for k in ("sense", "rx")]
+        time.sleep(0.3)
+        v_pubs = [v4.declare_publisher(keys.agent(RUN, 4, k)) for k in ("cmd", "tx", "status")]
+        v_subs = [v4.declare_subscriber(keys.agent(RUN, 4, k), fifo(100)) for k in ("sense", "rx")]
+        time.sleep(0.5)  # the publishers have learnt who listens
+        for n in range(5):
+            for p in v_pubs + w_pubs:
+                p.put(b"%d" % n)
+        got = {"w": [], "l": [], "v": []}
+        assert wait_for(lambda: (got["w"].extend(m for s in w_subs for m in drain(s)),
+                                 got["l"].extend(drain(status)),
+                                 got["v"].extend(m for s in v_subs for m in drain(s)),
+                                 len(got["w"]) == 10 and len(got["l"]) == 5
+                                 and len(got["v"]) == 10)[-1]), got
 
 
 @pytest.mark.system

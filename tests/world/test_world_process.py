@@ -200,6 +200,10 @@ def test_vehicle_gets_its_own_sense_and_rx_only_and_accounting_is_exact(
                    for k in ("sense", "rx")}
             own2 = v2.declare_subscriber(keys.agent(RUN, 2, "rx"), fifo(10_000))
             token = v2.liveliness().declare_token(keys.alive(RUN, "agent/2"))
+            # declared publishers, as the agents use (zenoh's write-side filtering must let
+            # them see the world's wildcard subscriptions)
+            pub1 = {k: v1.declare_publisher(keys.agent(RUN, 1, k)) for k in ("cmd", "tx")}
+            pub2 = v2.declare_publisher(keys.agent(RUN, 2, "tx"))
             time.sleep(0.5)
             launcher.put(keys.ctl(RUN), wire.encode(wire.Ctl(cmd="start")))
             assert wait_for(lambda: any(e.kind == "start" for e in drain(events)))
@@ -210,16 +214,16 @@ def test_vehicle_gets_its_own_sense_and_rx_only_and_accounting_is_exact(
                 got["rx"] += drain(mine["rx"])
                 got["rx2"] += drain(own2)
 
-            v1.put(keys.agent(RUN, 1, "cmd"), wire.encode(
+            pub1["cmd"].put(wire.encode(
                 wire.Cmd(src=1, seq=1, t=0.0, action=wire.Stop())))
             n_tx = 40
             for k in range(n_tx):  # broadcasts from 1, unicasts 2 -> 1
-                v1.put(keys.agent(RUN, 1, "tx"), wire.encode(
+                pub1["tx"].put(wire.encode(
                     wire.Tx(src=1, dst=BROADCAST, seq=k, t=0.0, payload=bytes([k]) * 16)))
-                v2.put(keys.agent(RUN, 2, "tx"), wire.encode(
+                pub2.put(wire.encode(
                     wire.Tx(src=2, dst=1, seq=k, t=0.0, payload=bytes([k]) * 16)))
-            v1.put(keys.agent(RUN, 1, "tx"), b"\xc1\xc1garbage")  # malformed
-            v1.put(keys.agent(RUN, 1, "tx"), wire.encode(  # names another sender
+            pub1["tx"].put(b"\xc1\xc1garbage")  # malformed
+            pub1["tx"].put(wire.encode(  # names another sender
                 wire.Tx(src=2, dst=BROADCAST, seq=99, t=0.0, payload=b"spoof")))
             assert wait_for(lambda: (collect(), got["sense"] and len(got["rx"]) > 15)[1])
             token.undeclare()
