@@ -182,6 +182,19 @@ class FakeWorld:
                           frame=frame)
 
 
+class Statue:
+    """A vehicle body that does nothing (a neighbour already at its slot)."""
+
+    phase = "arrived"
+    plan = None
+
+    def __init__(self, vid: int):
+        self.vid = vid
+
+    def handle(self, event, now):
+        return []
+
+
 class Harness:
     """N vehicles + fake world + real channel; :meth:`run` advances the virtual clock."""
 
@@ -218,6 +231,14 @@ class Harness:
         plan = getattr(veh, "plan", None)
         if plan is not None and plan is not before:
             self.plans.append((vid, plan))
+        self._apply(vid, actions)
+
+    def adopt(self, vid: int, plan, loop: str | None = None) -> None:
+        """Hand ``plan`` to vehicle ``vid`` directly (no scan, no sharing)."""
+        self.started.add(vid)
+        self._apply(vid, self.vehicles[vid].adopt_plan(plan, self.t, loop))
+
+    def _apply(self, vid: int, actions) -> None:
         for a in actions:
             if isinstance(a, SendCmd):
                 assert a.cmd.src == vid

@@ -21,7 +21,9 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   the step direction flipped back and forth twice.  Then it *escapes*: follow the obstacle
   boundary (move along the tangent of the nearest obstacle point, keeping the obstacle on
   the same side, turning away from it when the way ahead is blocked) in short legs; after
-  each leg look towards the goal and leave as soon as that corridor is clear; give up
+  each leg look towards the goal and leave as soon as the corridor to the goal (up to the
+  camera range) is clear - leaving at the first free metre would lead straight back into
+  a concave trap; give up
   following after ``ESCAPE_MAX_LEGS`` legs or ``ESCAPE_MAX_D`` x d_e, then resume the loop.
 * After ``strategy.max_loops`` loops without stopping the vehicle gives up (reported).
 """
@@ -259,8 +261,10 @@ def escape(ctx: MotionContext, obstacles, goal: np.ndarray) -> Generator[Request
         f = yield Snap()
         if isinstance(f, wire.CameraFrame) and f.ok:
             obst = np.vstack([obst, np.asarray(f.obstacles, dtype=float).reshape(-1, 2)])
-            look = min(float(np.hypot(*goal)), 2 * sc.strategy.clearance_m) + tip
+            look = min(float(np.hypot(*goal)) + tip, sc.camera.range_m)
             if not corridor_blocked(f.obstacles, gh, look, half):
+                ctx.log.append(f"escape {ctx.escapes}: way to the goal clear after "
+                               f"{travelled:.1f} m")
                 return True
         if travelled >= budget:
             break
