@@ -60,8 +60,8 @@ def test_paper_blender_6_completes_within_the_papers_bounds(tmp_path):
     assert sorted(v["ord"] for v in s["vehicles"]) == list(range(6))
     tr = s["traffic"]
     assert tr["packets_sent"] > 0
-    assert tr["packets_sent"] == tr["packets_delivered"] + sum(tr["packets_dropped"].values()) \
-        + tr.get("in_flight", 0)
+    # exact in the final report: packets still in the water at the stop are "in_flight" drops
+    assert tr["packets_sent"] == tr["packets_delivered"] + sum(tr["packets_dropped"].values())
     # the recording holds every vehicle's messages and ground truth at >= 2 Hz
     topics, truth_t = {}, []
     for topic, msg, _, _ in recorder.read(out / "run.mcap"):
