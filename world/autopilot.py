@@ -45,6 +45,8 @@ from shoal import wire
 from shoal.scenario import Scenario
 
 IDLE, TURN, GO_TURN, GO_MOVE, HOLD = range(5)
+#: modes that steer the heading (lookup by mode)
+_STEERS = np.array([False, True, True, True, False])
 TURN_TOL_DEG = 0.5
 GO_TURN_TOL_DEG = 2.0
 #: a Go is done when within ARRIVED_M of its (dead-reckoned) end and slower than SETTLED_MPS
@@ -134,7 +136,7 @@ class Autopilots:
         """Commanded ground velocity (N, 2) and yaw rate (N,) for this step."""
         goal_h = self.true_target(compass_offset)
         err = wrap_pi(goal_h - angle)
-        turning = np.isin(self.mode, (TURN, GO_TURN, GO_MOVE))
+        turning = _STEERS[self.mode]
         w = np.where(turning, np.clip(err / self.dt, -self.wmax, self.wmax), 0.0)
         v = np.zeros_like(vel)
         moving = self.mode == GO_MOVE

@@ -81,6 +81,7 @@ class Cameras:
         self.half_fov = math.radians(self.cfg.hfov_deg) / 2
         self.hull_r = math.hypot(*physics.half)
         self.pending: list[deque[int]] = [deque() for _ in range(n)]
+        self._waiting: set[int] = set()
         self.next_allowed = np.zeros(n)
         self.blackout_until = np.full(n, -1.0)
         self.misread_p = np.full(n, self.cfg.misread_p)
@@ -94,22 +95,42 @@ class Cameras:
             if self.cfg.obstacle_rays > 1 else np.zeros(1)
         self._static_filter = pymunk.ShapeFilter(mask=CAT_ROCK | CAT_WALL)
         self._own_filter = [pymunk.ShapeFilter(group=k + 1) for k in range(n)]
+        centres, radii = [], []
+        for shape in physics.rocks:   # bounding circles of the rocks, for the ray prefilter
+            if isinstance(shape, pymunk.Circle):
+                centres.append(tuple(shape.offset))
+                radii.append(shape.radius)
+            else:
+                v = np.array([tuple(p) for p in shape.get_vertices()])
+                centre = v.mean(axis=0)
+                centres.append(tuple(centre))
+                radii.append(float(np.max(np.linalg.norm(v - centre, axis=1))))
+        self._rock_c = np.array(centres, dtype=float).reshape(-1, 2)
+        self._rock_r = np.array(radii, dtype=float)
+        (ax0, ay0), (ax1, ay1) = s.world.arena
+        self._arena = (ax0, ay0, ax1, ay1)
         corners = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], dtype=float)
         self._corners = corners * np.array(physics.half)
 
     # ------------------------------------------------------------------ requests
     def request(self, k: int, seq: int) -> None:
         self.pending[k].append(seq)
+        self._waiting.add(k)
 
     def take_due(self, now: float, compass_read) -> None:
         """Take every frame allowed by ``now``; ``compass_read(k)`` is the compass (deg)."""
-        for k in np.flatnonzero([bool(q) for q in self.pending]):
-            if now + _EPS_T < self.next_allowed[k]:
-                continue
-            seq = self.pending[k].popleft()
+        ks = [k for k in sorted(self._waiting) if now + _EPS_T >= self.next_allowed[k]]
+        if not ks:
+            return
+        seqs = []
+        for k in ks:
+            seqs.append(self.pending[k].popleft())
+            if not self.pending[k]:
+                self._waiting.discard(k)
             self.next_allowed[k] = now + self.cfg.frame_interval_s
-            frame = self.take(int(k), seq, now, compass_read(int(k)))
-            heapq.heappush(self._in_flight, (now + self.cfg.latency_s, self._order, int(k), frame))
+        frames = self.take_many(ks, seqs, now, [compass_read(k) for k in ks])
+        for k, frame in zip(ks, frames, strict=True):
+            heapq.heappush(self._in_flight, (now + self.cfg.latency_s, self._order, k, frame))
             self._order += 1
 
     def ready(self, now: float) -> list[tuple[int, wire.CameraFrame]]:
@@ -120,68 +141,108 @@ class Cameras:
             out.append((k, frame))
         return out
 
-    # ------------------------------------------------------------------ one frame
+    # ------------------------------------------------------------------ frames
     def take(self, k: int, seq: int, now: float, compass_deg: float) -> wire.CameraFrame:
-        self.frames_taken += 1
-        rng = self.rngs[k]
-        dropped = rng.random() < self.cfg.dropout
-        if now < self.blackout_until[k] or dropped:
-            return wire.CameraFrame(seq=seq, t_taken=now, heading_deg=compass_deg, ok=False)
-        self.frames_ok += 1
-        err = math.radians(compass_deg) - self.ph.angle[k]   # compass error of this frame
-        neighbours = self._neighbours(k, rng, math.radians(compass_deg))
-        self.detections += len(neighbours)
-        return wire.CameraFrame(seq=seq, t_taken=now, heading_deg=compass_deg, ok=True,
-                                neighbours=neighbours, obstacles=self._obstacles(k, err))
+        """One frame of camera k now (``compass_deg``: the compass reading it is taken with)."""
+        return self.take_many([k], [seq], now, [compass_deg])[0]
+
+    def take_many(self, ks, seqs, now: float, compass_degs) -> list[wire.CameraFrame]:
+        """Frames of several cameras at once: the geometry is computed in one numpy batch,
+        then each frame draws from its own camera's stream (so batching never changes a
+        camera's random sequence)."""
+        ks = np.asarray(ks, dtype=np.intp)
+        eyes = self._eyes(ks)
+        views = self.visible_many(ks, eyes)
+        rays = self._rays_many(ks, eyes)
+        out = []
+        for k, seq, compass_deg, view, ray in zip(ks, seqs, compass_degs, views, rays,
+                                                  strict=True):
+            self.frames_taken += 1
+            rng = self.rngs[k]
+            dropped = rng.random() < self.cfg.dropout
+            if now < self.blackout_until[k] or dropped:
+                out.append(wire.CameraFrame(seq=seq, t_taken=now, heading_deg=compass_deg,
+                                            ok=False))
+                continue
+            self.frames_ok += 1
+            compass = math.radians(compass_deg)
+            neighbours = self._neighbours(k, rng, compass, *view)
+            self.detections += len(neighbours)
+            out.append(wire.CameraFrame(
+                seq=seq, t_taken=now, heading_deg=compass_deg, ok=True, neighbours=neighbours,
+                obstacles=self._obstacles(k, compass - self.ph.angle[k], ray)))
+        return out
+
+    def _eyes(self, ks: np.ndarray):
+        th = self.ph.angle[ks]
+        c, s = np.cos(th), np.sin(th)
+        eyes = self.ph.pos[ks] + self.ph.half[0] * np.stack([c, s], axis=1)
+        return th, c, s, eyes
 
     def visible(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Hull indices in view of camera k (noise-free), their ranges and bearings (rad,
         relative to the observer's heading, from the observer's centre)."""
-        ph, cfg = self.ph, self.cfg
-        th = ph.angle[k]
-        c, s = math.cos(th), math.sin(th)
-        cam = ph.pos[k] + ph.half[0] * np.array([c, s])
-        rel = ph.pos - cam
-        fwd = rel[:, 0] * c + rel[:, 1] * s
-        left = -rel[:, 0] * s + rel[:, 1] * c
-        dist = np.hypot(fwd, left)
-        r = self.hull_r
-        margin = np.arctan2(r, np.maximum(fwd, 1e-9))
-        cand = (fwd > -r) & (dist >= cfg.min_range_m) & (dist <= cfg.range_m) & \
-            (np.abs(np.arctan2(left, np.maximum(fwd, 1e-9))) <= self.half_fov + margin)
-        cand[k] = False
-        idx = np.flatnonzero(cand)
-        if len(idx):
-            idx = idx[self._in_image(idx, cam, c, s)]
-        idx = np.array([j for j in idx if self._clear(k, j, cam)], dtype=np.intp)
-        own = ph.pos[idx] - ph.pos[k]
-        rng_c = np.hypot(own[:, 0], own[:, 1])
-        bearing = np.arctan2(-own[:, 0] * s + own[:, 1] * c, own[:, 0] * c + own[:, 1] * s)
-        return idx, rng_c, bearing
+        return self.visible_many([k])[0]
 
-    def _in_image(self, idx, cam, c, s) -> np.ndarray:
+    def visible_many(self, ks, eyes=None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        ph, cfg = self.ph, self.cfg
+        ks = np.asarray(ks, dtype=np.intp)
+        th, c, s, eyes = self._eyes(ks) if eyes is None else eyes
+        rel = ph.pos[None, :, :] - eyes[:, None, :]                 # (F, N, 2)
+        d2 = np.einsum("fnj,fnj->fn", rel, rel)
+        mask = (d2 <= cfg.range_m ** 2) & (d2 >= cfg.min_range_m ** 2)
+        mask[np.arange(len(ks)), ks] = False
+        fi, j = np.nonzero(mask)
+        if len(fi):   # bearing prefilter on the few in range, then the exact image test
+            rx, ry = rel[fi, j, 0], rel[fi, j, 1]
+            fwd = rx * c[fi] + ry * s[fi]
+            bearing = np.abs(np.arctan2(ry * c[fi] - rx * s[fi], np.maximum(fwd, 1e-9)))
+            margin = np.arctan2(self.hull_r, np.maximum(fwd, 1e-9))
+            sure = (fwd > 0) & (bearing <= self.half_fov)   # centre in view: so is the hull
+            edge = ~sure & (fwd > -self.hull_r) & (bearing <= self.half_fov + margin)
+            if edge.any():
+                e = np.flatnonzero(edge)
+                sure[e[self._in_image(j[e], eyes[fi[e]], c[fi[e]], s[fi[e]])]] = True
+            fi, j = fi[sure], j[sure]
+        if len(fi):
+            query, shapes, filt = ph.space.segment_query_first, ph.shapes, self._own_filter
+            clear = np.zeros(len(fi), dtype=bool)
+            for m, (f, t) in enumerate(zip(fi.tolist(), j.tolist(), strict=True)):
+                hit = query(tuple(eyes[f]), tuple(ph.pos[t]), 0.0, filt[ks[f]])
+                clear[m] = hit is None or hit.shape is shapes[t]
+            fi, j = fi[clear], j[clear]
+        own = ph.pos[j] - ph.pos[ks[fi]]
+        dist = np.hypot(own[:, 0], own[:, 1])
+        bearing = np.arctan2(own[:, 1] * c[fi] - own[:, 0] * s[fi],
+                             own[:, 0] * c[fi] + own[:, 1] * s[fi])
+        cut = [0, *np.searchsorted(fi, np.arange(1, len(ks))).tolist(), len(fi)]
+        return [(j[a:b], dist[a:b], bearing[a:b]) for a, b in zip(cut[:-1], cut[1:], strict=True)]
+
+    def _in_image(self, idx, eyes, c, s) -> np.ndarray:
+        """Does hull idx[m] appear in the image of the camera at eyes[m] looking along
+        (c[m], s[m])?  Its corners in front of the camera are projected (one
+        ``cv2.projectPoints`` call for the batch) and the hull is in view when the span of
+        their image columns overlaps the image (the world is planar: every point sits on the
+        horizon row, which is inside the image)."""
         ph = self.ph
         ang = ph.angle[idx]
         ca, sa = np.cos(ang), np.sin(ang)
         lx, ly = self._corners[:, 0], self._corners[:, 1]
-        wx = ph.pos[idx, 0:1] + ca[:, None] * lx - sa[:, None] * ly - cam[0]
-        wy = ph.pos[idx, 1:2] + sa[:, None] * lx + ca[:, None] * ly - cam[1]
-        z = wx * c + wy * s                        # depth along the optical axis
-        x = wx * s - wy * c                        # right of the axis (image u grows)
-        pts = np.stack([x, np.zeros_like(x), np.maximum(z, 1e-6)], axis=-1).reshape(-1, 1, 3)
-        uv, _ = cv2.projectPoints(pts, np.zeros(3), np.zeros(3), self.K, None)
-        uv = uv.reshape(len(idx), 4, 2)
-        inside = (z > 1e-6) & (uv[..., 0] >= 0) & (uv[..., 0] < self.cfg.width_px) & \
-            (uv[..., 1] >= 0) & (uv[..., 1] < self.cfg.height_px)
-        return inside.any(axis=1)
+        wx = ph.pos[idx, 0:1] + ca[:, None] * lx - sa[:, None] * ly - eyes[:, 0:1]
+        wy = ph.pos[idx, 1:2] + sa[:, None] * lx + ca[:, None] * ly - eyes[:, 1:2]
+        z = wx * c[:, None] + wy * s[:, None]          # depth along the optical axis
+        x = wx * s[:, None] - wy * c[:, None]          # right of the axis (image u grows)
+        front = z > 1e-6
+        pts = np.stack([x, np.zeros_like(x), np.where(front, z, 1.0)], axis=-1)
+        uv, _ = cv2.projectPoints(pts.reshape(-1, 1, 3), np.zeros(3), np.zeros(3), self.K, None)
+        u = uv.reshape(len(idx), 4, 2)[..., 0]
+        umin = np.where(front, u, np.inf).min(axis=1)
+        umax = np.where(front, u, -np.inf).max(axis=1)
+        row_ok = 0 <= self.K[1, 2] < self.cfg.height_px
+        return front.any(axis=1) & (umax >= 0) & (umin < self.cfg.width_px) & row_ok
 
-    def _clear(self, k: int, j: int, cam) -> bool:
-        target = tuple(self.ph.pos[j])
-        hit = self.ph.space.segment_query_first(tuple(cam), target, 0.0, self._own_filter[k])
-        return hit is None or hit.shape is self.ph.shapes[j]
-
-    def _neighbours(self, k: int, rng, compass_rad: float) -> tuple[wire.Detection, ...]:
-        idx, d, phi = self.visible(k)
+    def _neighbours(self, k: int, rng, compass_rad: float, idx, d, phi
+                    ) -> tuple[wire.Detection, ...]:
         if not len(idx):
             return ()
         keep = rng.random(len(idx)) < detection_probability(d, self.cfg)
@@ -225,20 +286,49 @@ class Cameras:
         fwd = depth + ph.half[0]
         return np.hypot(fwd, right), np.arctan2(-right, fwd)
 
-    def _obstacles(self, k: int, compass_err: float) -> tuple[tuple[float, float], ...]:
+    def _obstacles(self, k: int, compass_err: float, rays: np.ndarray
+                   ) -> tuple[tuple[float, float], ...]:
+        """Hit points of the rays (angles relative to the heading) on rocks and walls."""
+        if not len(rays):
+            return ()
         ph, R = self.ph, self.cfg.range_m
         th = ph.angle[k]
-        cam = ph.pos[k] + ph.half[0] * np.array([math.cos(th), math.sin(th)])
-        bb = pymunk.BB(cam[0] - R, cam[1] - R, cam[0] + R, cam[1] + R)
-        if not ph.space.bb_query(bb, self._static_filter):
-            return ()
+        cam = (ph.pos[k, 0] + ph.half[0] * math.cos(th), ph.pos[k, 1] + ph.half[0] * math.sin(th))
         out = []
         cx, cy = float(ph.pos[k, 0]), float(ph.pos[k, 1])
         ce, se = math.cos(compass_err), math.sin(compass_err)
-        for a in th + self._ray_angles:
-            end = (cam[0] + R * math.cos(a), cam[1] + R * math.sin(a))
-            hit = ph.space.segment_query_first(tuple(cam), end, 0.0, self._static_filter)
+        query, filt = ph.space.segment_query_first, self._static_filter
+        for a in th + rays:
+            hit = query(cam, (cam[0] + R * math.cos(a), cam[1] + R * math.sin(a)), 0.0, filt)
             if hit is not None:
                 dx, dy = hit.point.x - cx, hit.point.y - cy
                 out.append((ce * dx - se * dy, se * dx + ce * dy))
         return tuple(out)
+
+    def _rays_many(self, ks, eyes=None) -> list[np.ndarray]:
+        """Per camera, the ray angles (relative to its heading) whose segment can meet a rock
+        or a wall: an exact prefilter by the rocks' bounding circles and the walls' distance,
+        in one numpy batch."""
+        R, all_rays = self.cfg.range_m, self._ray_angles
+        ks = np.asarray(ks, dtype=np.intp)
+        th, _, _, eyes = self._eyes(ks) if eyes is None else eyes
+        x0, y0, x1, y1 = self._arena
+        walls = (eyes[:, 0] - x0 < R) | (x1 - eyes[:, 0] < R) | \
+            (eyes[:, 1] - y0 < R) | (y1 - eyes[:, 1] < R)
+        out = [all_rays[:0]] * len(ks)
+        if len(self._rock_r):
+            rel = self._rock_c[None, :, :] - eyes[:, None, :]          # (F, S, 2)
+            d = np.hypot(rel[..., 0], rel[..., 1])
+            fi, r = np.nonzero(d <= R + self._rock_r[None, :])
+            if len(fi):
+                b = np.arctan2(rel[fi, r, 1], rel[fi, r, 0]) - th[fi]
+                rad = self._rock_r[r]
+                span = np.arcsin(np.minimum(1.0, rad / np.maximum(d[fi, r], 1e-12)))
+                span = np.where(d[fi, r] <= rad, np.pi, span) + 1e-9
+                off = (all_rays[None, :] - b[:, None] + np.pi) % (2 * np.pi) - np.pi
+                hit = np.abs(off) <= span[:, None]                     # (pairs, rays)
+                for f in np.unique(fi):
+                    out[f] = all_rays[hit[fi == f].any(axis=0)]
+        for f in np.flatnonzero(walls):
+            out[f] = all_rays
+        return out

@@ -59,8 +59,8 @@ class Physics:
         self.vmax = v.max_speed
         self.wmax = math.radians(v.yaw_rate_deg_s)
         self.half = (0.5 * v.length_m, 0.5 * v.width_m)
-        self.drag_lin = np.array([v.drag_linear, v.drag_linear * SWAY_DRAG_RATIO])
-        self.drag_quad = np.array([v.drag_quadratic, v.drag_quadratic * SWAY_DRAG_RATIO])
+        self.drag_lin = (v.drag_linear, v.drag_linear * SWAY_DRAG_RATIO)
+        self.drag_quad = (v.drag_quadratic, v.drag_quadratic * SWAY_DRAG_RATIO)
         self.thrust_max = v.drag_linear * v.max_speed + v.drag_quadratic * v.max_speed ** 2
         self.current = np.asarray(s.world.current, dtype=float)
         self.dt = s.world.dt
@@ -165,19 +165,19 @@ class Physics:
 
     def forces(self, v_des: np.ndarray) -> np.ndarray:
         """World-frame force on each hull (thrust toward ``v_des`` + drag), thrust-limited."""
-        c, s = _rot(self.angle)
-        rel = self.vel - self.current
-        u = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1)
-        drag = -(self.drag_lin * u + self.drag_quad * u * np.abs(u))
-        want = v_des - self.current
-        uw = np.stack([c * want[:, 0] + s * want[:, 1], -s * want[:, 0] + c * want[:, 1]], axis=1)
-        err = v_des - self.vel
-        ue = np.stack([c * err[:, 0] + s * err[:, 1], -s * err[:, 0] + c * err[:, 1]], axis=1)
-        thrust = self.drag_lin * uw + self.drag_quad * uw * np.abs(uw) + self.mass * ue / TAU_V
-        norm = np.linalg.norm(thrust, axis=1)
-        thrust *= np.minimum(1.0, self.thrust_max / np.maximum(norm, 1e-12))[:, None]
-        fb = thrust + drag
-        return np.stack([c * fb[:, 0] - s * fb[:, 1], s * fb[:, 0] + c * fb[:, 1]], axis=1)
+        c, s = np.cos(self.angle), np.sin(self.angle)
+        # rows: velocity through the water, wanted velocity through the water, velocity error
+        w = np.stack([self.vel - self.current, v_des - self.current, v_des - self.vel])
+        ux = w[..., 0] * c + w[..., 1] * s          # body frame: surge
+        uy = w[..., 1] * c - w[..., 0] * s          # sway
+        lin, quad = self.drag_lin, self.drag_quad
+        k = self.mass / TAU_V
+        tx = lin[0] * ux[1] + quad[0] * ux[1] * np.abs(ux[1]) + k * ux[2]
+        ty = lin[1] * uy[1] + quad[1] * uy[1] * np.abs(uy[1]) + k * uy[2]
+        scale = np.minimum(1.0, self.thrust_max / np.maximum(np.hypot(tx, ty), 1e-12))
+        fx = tx * scale - (lin[0] * ux[0] + quad[0] * ux[0] * np.abs(ux[0]))
+        fy = ty * scale - (lin[1] * uy[0] + quad[1] * uy[0] * np.abs(uy[0]))
+        return np.stack([c * fx - s * fy, s * fx + c * fy], axis=1)
 
     def step(self, v_des: np.ndarray, w_des: np.ndarray) -> None:
         """Advance one ``dt`` with commanded ground velocities (N, 2) and yaw rates (N,)."""

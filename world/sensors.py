@@ -19,18 +19,38 @@ import numpy as np
 from shoal.scenario import Scenario
 
 
+class Normals:
+    """Standard normal draws per vehicle, taken from its own stream in blocks (one numpy call
+    per :data:`BLOCK` draws instead of one per reading; deterministic all the same)."""
+
+    BLOCK = 256
+
+    def __init__(self, rngs: Sequence[np.random.Generator]):
+        self.rngs = list(rngs)
+        self._buf = [np.empty(0)] * len(self.rngs)
+        self._at = [0] * len(self.rngs)
+
+    def take(self, k: int) -> float:
+        at = self._at[k]
+        if at >= len(self._buf[k]):
+            self._buf[k] = self.rngs[k].standard_normal(self.BLOCK).tolist()
+            at = 0
+        self._at[k] = at + 1
+        return self._buf[k][at]
+
+
 class Compass:
     def __init__(self, s: Scenario, rngs: Sequence[np.random.Generator]):
         self.sd = s.noise.compass_deg
-        self.rngs = list(rngs)
-        self.bias = np.full(len(self.rngs), float(s.noise.compass_bias_deg))
+        self.normals = Normals(rngs)
+        self.bias = np.full(len(rngs), float(s.noise.compass_bias_deg))
 
     def offset_rad(self) -> np.ndarray:
         """Each compass's bias (rad): the firmware steers true heading = target - bias."""
         return np.radians(self.bias)
 
     def read(self, k: int, true_heading_rad: float) -> float:
-        noise = self.rngs[k].normal(0.0, self.sd) if self.sd > 0 else 0.0
+        noise = self.sd * self.normals.take(k) if self.sd > 0 else 0.0
         return float((math.degrees(true_heading_rad) + self.bias[k] + noise) % 360.0)
 
     def jump(self, k: int, delta_deg: float) -> None:
@@ -40,8 +60,8 @@ class Compass:
 class Odometry:
     def __init__(self, s: Scenario, rngs: Sequence[np.random.Generator]):
         self.frac = s.noise.odom_frac
-        self.rngs = list(rngs)
-        self.acc = np.zeros((len(self.rngs), 2))
+        self.normals = Normals(rngs)
+        self.acc = np.zeros((len(rngs), 2))
 
     def accumulate(self, disp: np.ndarray, scale: np.ndarray) -> None:
         """Add one step's true ground displacement (N, 2) seen through each hull's scale."""
@@ -49,13 +69,13 @@ class Odometry:
 
     def read(self, k: int, bias_deg: float) -> tuple[float, float]:
         """Displacement since the previous read, compass-aligned, noisy; resets."""
-        dx, dy = self.acc[k]
+        dx, dy = self.acc[k].tolist()
         self.acc[k] = 0.0
         b = math.radians(bias_deg)
         c, s = math.cos(b), math.sin(b)
         x, y = c * dx - s * dy, s * dx + c * dy
         d = math.hypot(dx, dy)
         if self.frac > 0 and d > 0:
-            nx, ny = self.rngs[k].normal(0.0, self.frac * d, size=2)
-            x, y = x + nx, y + ny
-        return float(x), float(y)
+            sd = self.frac * d
+            x, y = x + sd * self.normals.take(k), y + sd * self.normals.take(k)
+        return x, y

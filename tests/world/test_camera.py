@@ -102,7 +102,8 @@ def test_nothing_outside_fov_range_or_line_of_sight_is_reported_and_all_clear_is
             corner_b = (np.arctan2(corner_rel[:, 1], corner_rel[:, 0]) - th + math.pi) \
                 % (2 * math.pi) - math.pi
             corner_fwd = corner_rel @ np.array([math.cos(th), math.sin(th)])
-            in_fov = bool(np.any((np.abs(corner_b) <= half + 1e-9) & (corner_fwd > 0)))
+            front = corner_b[corner_fwd > 0]   # the hull's angular span overlaps the FOV
+            in_fov = len(front) > 0 and front.max() >= -half - 1e-9 and front.min() <= half + 1e-9
             blockers = [obs.Obstacle(polygon=tuple(map(tuple, polys[m])))
                         for m in range(w.physics.n) if m not in (j, k)]
             los = not obs.segments_blocked(eye, w.physics.pos[j],
@@ -199,3 +200,28 @@ def test_obstacle_points_lie_on_the_rock_surface_within_view():
     assert np.all(np.abs(ang) <= w.s.camera.hfov_deg / 2 + 1e-6)
     # looking away: no points
     assert frames(w, 1, 1)[0].obstacles == ()
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_batched_frames_equal_single_frames_and_the_ray_prefilter_is_exact(seed):
+    rocks = ("[[obstacles]]\npolygon = [[2.0, 2.0], [4.0, 2.0], [4.0, 4.0], [3.0, 4.0], "
+             "[3.0, 3.0], [2.0, 3.0]]\n[[obstacles]]\ncircle = { center = [-3.0, 1.0], "
+             "radius = 0.7 }\n[world]\narena = [[-12.0, -12.0], [12.0, 12.0]]\n")
+    s = scenario.loads(f"""
+name = "batch"
+seed = {seed}
+[swarm]
+count = 14
+spawn = {{ area = [[-8.0, -8.0], [8.0, 8.0]], min_separation = 1.0 }}
+{rocks}""")
+    ks = list(range(14))
+    single = World(s, "r")
+    a = [single.cameras.take(k, 1, 0.0, 33.0) for k in ks]
+    batch = World(s, "r")
+    b = batch.cameras.take_many(ks, [1] * 14, 0.0, [33.0] * 14)
+    assert a == b
+    every = World(s, "r")
+    every.cameras._rays_many = lambda ks, eyes=None: [every.cameras._ray_angles] * len(ks)
+    c = every.cameras.take_many(ks, [1] * 14, 0.0, [33.0] * 14)
+    assert [f.obstacles for f in c] == [f.obstacles for f in a]
+    assert sum(len(f.obstacles) for f in a) > 0 and sum(len(f.neighbours) for f in a) > 0
