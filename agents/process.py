@@ -1,0 +1,225 @@
+"""``shoal agent``: one vehicle process, a thin Zenoh adapter around :class:`shoal.vehicle.machine.Vehicle`.
+
+    shoal agent --id 3 --scenario S --run RUN --connect tcp/127.0.0.1:7447 [--user --password]
+
+* Publishes only on its own ``agent/<id>/{cmd,tx,status}`` keys, subscribes only to its own
+  ``agent/<id>/{sense,rx}`` (FIFO channels drained by ``try_recv`` in the loop: no callback
+  threads), declares the liveliness token ``alive/agent/<id>``.  Never reads world/truth.
+* Every message is decoded strictly (:func:`shoal.wire.decode`); a bad one (or one
+  addressed to another vehicle) is dropped and counted, never fatal.  ``now`` is the
+  message's sim time; timers fire when the latest sim time passes their deadline.
+* Reaction lag: wall milliseconds from taking a message off the queue to having put all
+  the actions it caused; each Status carries the largest lag since the previous Status.
+* SIGTERM / SIGINT: publish a last Status, close the session, exit 0.  The router cannot be
+  reached: a clear message on stderr, exit 3.  Bad arguments or scenario: exit 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+import msgspec
+
+from shoal import keys, wire, zconf
+from shoal import scenario as sc
+from shoal.rng import stream
+from shoal.vehicle.events import (
+    Publish,
+    RxEvent,
+    SendCmd,
+    SenseEvent,
+    SetTimer,
+    Start,
+    TimerEvent,
+    Transmit,
+)
+from shoal.vehicle.machine import Vehicle
+
+EXIT_USAGE, EXIT_CONNECT = 2, 3
+FIFO_CAPACITY = 10_000
+IDLE_S = 0.002
+MAX_TIMER_ROUNDS = 100
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--id", type=int, required=True, help="vehicle id (1..swarm.count)")
+    parser.add_argument("--scenario", required=True,
+                        help="scenario TOML or JSON file (or a shipped scenario's name)")
+    parser.add_argument("--run", required=True, help="run name (key prefix shoal/RUN/)")
+    zconf.add_arguments(parser)
+
+
+def load_scenario(spec: str) -> sc.Scenario:
+    """A TOML path, the launcher's resolved JSON, or a shipped scenario's name."""
+    path = Path(spec)
+    if path.suffix in (".toml", ".json") or path.exists():
+        try:
+            text = path.read_text()
+        except OSError as e:
+            raise sc.ScenarioError("", f"cannot read {spec}: {e.strerror or e}") from None
+        if path.suffix != ".json":
+            return sc.loads(text)
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise sc.ScenarioError("", f"{spec} is not valid JSON: {e}") from None
+        if not isinstance(data, dict):
+            raise sc.ScenarioError("", f"{spec} must hold a JSON object")
+        return sc.from_dict(data)
+    from importlib import resources
+
+    shipped = resources.files("shoal.launch") / "scenarios" / f"{spec}.toml"
+    if "/" in spec or not shipped.is_file():
+        raise sc.ScenarioError("", f"no scenario file or shipped scenario named {spec!r}")
+    return sc.loads(shipped.read_text())
+
+
+class Agent:
+    """The adapter: Zenoh in, ``Vehicle.handle``, Zenoh out."""
+
+    def __init__(self, zenoh, session, run: str, vid: int, scenario: sc.Scenario,
+                 clock=time.perf_counter):
+        self.vid, self.run, self.clock = vid, run, clock
+        self.vehicle = Vehicle(vid, scenario, stream(scenario.seed, "vehicle", vid))
+        fifo = zenoh.handlers.FifoChannel
+        block, drop = zenoh.CongestionControl.BLOCK, zenoh.CongestionControl.DROP
+        self.pub = {k: session.declare_publisher(keys.agent(run, vid, k),
+                                                 congestion_control=block if k != "status"
+                                                 else drop)
+                    for k in keys.AGENT_KINDS_OUT}
+        self.subs = {k: session.declare_subscriber(keys.agent(run, vid, k), fifo(FIFO_CAPACITY))
+                     for k in keys.AGENT_KINDS_IN}
+        self.token = session.liveliness().declare_token(keys.alive(run, f"agent/{vid}"))
+        self.timers: dict[str, float] = {}
+        self.now = 0.0
+        self.started = False
+        self.tx_seq = 0
+        self.drops: dict[str, int] = {}
+        self.received = 0
+        self.lag_max_ms = 0.0  # since the last Status
+        self.lag_peak_ms = 0.0
+
+    # ------------------------------------------------------------------ inbound
+    def poll(self) -> int:
+        """Handle every waiting message; returns how many there were."""
+        n = 0
+        for kind, sub in self.subs.items():
+            while (s := sub.try_recv()) is not None:
+                n += 1
+                self.on_message(kind, s.payload.to_bytes(), self.clock())
+        return n
+
+    def _drop(self, reason: str) -> None:
+        self.drops[reason] = self.drops.get(reason, 0) + 1
+
+    def on_message(self, kind: str, data: bytes, t_recv: float) -> None:
+        self.received += 1
+        expect = wire.Sense if kind == "sense" else wire.Rx
+        try:
+            msg = wire.decode(data, expect)
+        except wire.WireError as e:
+            self._drop(f"{kind}_{e.reason}")
+            return
+        if msg.dst != self.vid:
+            self._drop(f"{kind}_misaddressed")
+            return
+        self.now = max(self.now, float(msg.t))
+        event = SenseEvent(msg) if kind == "sense" else RxEvent(msg)
+        if not self.started:
+            self.started = True
+            if kind == "sense":  # the compass first, then power on
+                self.execute(self.vehicle.handle(event, self.now))
+                event = None
+            self.execute(self.vehicle.handle(Start(), self.now))
+        if event is not None:
+            self.execute(self.vehicle.handle(event, self.now))
+        self.fire_timers()
+        lag = (self.clock() - t_recv) * 1000.0
+        self.lag_max_ms = max(self.lag_max_ms, lag)
+        self.lag_peak_ms = max(self.lag_peak_ms, lag)
+
+    def fire_timers(self) -> None:
+        for _ in range(MAX_TIMER_ROUNDS):
+            due = sorted((at, n) for n, at in self.timers.items() if at <= self.now)
+            if not due:
+                return
+            for at, name in due:
+                if self.timers.get(name) == at:
+                    del self.timers[name]
+                    self.execute(self.vehicle.handle(TimerEvent(name), self.now))
+
+    # ------------------------------------------------------------------ outbound
+    def execute(self, actions) -> None:
+        for a in actions:
+            if isinstance(a, SendCmd):
+                self.pub["cmd"].put(wire.encode(a.cmd))
+            elif isinstance(a, Transmit):
+                self.tx_seq += 1
+                tx = wire.Tx(src=self.vid, dst=a.dst, seq=self.tx_seq, t=self.now,
+                             payload=a.payload)
+                self.pub["tx"].put(wire.encode(tx))
+            elif isinstance(a, Publish):
+                self.publish_status(a.status)
+            elif isinstance(a, SetTimer):
+                self.timers[a.name] = a.at
+
+    def publish_status(self, st: wire.Status, note: str | None = None) -> None:
+        counters = dict(st.counters)
+        counters.update({f"adapter_drop_{k}"[:64]: v for k, v in self.drops.items()})
+        counters["adapter_received"] = self.received
+        counters["adapter_lag_peak_us"] = int(self.lag_peak_ms * 1000)
+        st = msgspec.structs.replace(st, lag_ms=min(self.lag_max_ms, 1e6), counters=counters,
+                                     **({"note": note} if note is not None else {}))
+        self.pub["status"].put(wire.encode(st))
+        self.lag_max_ms = 0.0
+
+    def last_status(self) -> None:
+        st = self.vehicle.status()
+        self.publish_status(msgspec.structs.replace(st, t=self.now), note="agent stopping")
+
+    def loop(self, stop: threading.Event) -> None:
+        while not stop.is_set():
+            if not self.poll():
+                stop.wait(IDLE_S)
+
+
+def _stop_flag() -> threading.Event:
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    return stop
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        keys.prefix(args.run)
+        scenario = load_scenario(args.scenario)
+        if not 1 <= args.id <= scenario.swarm.count:
+            raise ValueError(f"--id {args.id} is not in 1..{scenario.swarm.count}")
+        Vehicle(args.id, scenario, stream(scenario.seed, "vehicle", args.id))  # validates
+    except (sc.ScenarioError, ValueError) as e:
+        print(f"shoal agent: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    stop = _stop_flag()
+    import zenoh
+
+    try:
+        session = zenoh.open(zconf.build(zenoh.Config, args))
+    except zenoh.ZError as e:
+        where = ", ".join(args.connect or [zconf.DEFAULT_ENDPOINT])
+        print(f"shoal agent {args.id}: cannot reach the router at {where}: {e}", file=sys.stderr)
+        return EXIT_CONNECT
+    with session:
+        agent = Agent(zenoh, session, args.run, args.id, scenario)
+        print(f"agent {args.id} ready", flush=True)
+        try:
+            agent.loop(stop)
+        finally:
+            agent.last_status()
+    return 0
