@@ -11,7 +11,8 @@ Prints the achieved real-time factor (sim seconds per wall second) for each N, f
 ``World.step`` + ``World.handle`` (inputs encoded by the scripted vehicles), and with the
 outputs msgpack-encoded as the Zenoh adapter would.  One core, one process.
 
-    /work/venv/bin/python bench/world.py [--sizes 10 50 200] [--sim-s 60] [--tx] [--profile N]
+    /work/venv/bin/python bench/world.py [--sizes 10 50 200] [--sim-s 60] [--tx] [--repeat 3]
+                                         [--profile N]
 """
 
 import argparse
@@ -100,6 +101,8 @@ def main() -> int:
     ap.add_argument("--sizes", type=int, nargs="+", default=[10, 50, 200])
     ap.add_argument("--sim-s", type=float, default=60.0)
     ap.add_argument("--tx", action="store_true", help="vehicles also broadcast heartbeats")
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs per cell; the best is reported (the machine is shared)")
     ap.add_argument("--profile", type=int, default=0, help="profile one run of this N")
     args = ap.parse_args()
     if args.profile:
@@ -110,8 +113,10 @@ def main() -> int:
     print(f"{'N':>5} {'sim s':>7} {'wall s':>8} {'rtf':>8} {'rtf+enc':>8} {'target':>7} "
           f"{'frames':>7} {'detect':>7} {'msgs':>8}")
     for n in args.sizes:
-        a = run(n, args.sim_s, encode=False, tx=args.tx)
-        b = run(n, args.sim_s, encode=True, tx=args.tx)
+        a = max((run(n, args.sim_s, False, args.tx) for _ in range(args.repeat)),
+                key=lambda r: r["rtf"])
+        b = max((run(n, args.sim_s, True, args.tx) for _ in range(args.repeat)),
+                key=lambda r: r["rtf"])
         target = TARGETS.get(n)
         tgt = f"{target:.0f}x" if target else "-"
         print(f"{n:>5} {a['sim_s']:>7.1f} {a['wall_s']:>8.2f} {a['rtf']:>7.1f}x {b['rtf']:>7.1f}x "

@@ -156,7 +156,8 @@ class Physics:
             self._rows = np.fromiter((self._body_index.get(int(i), STATIC) for i in ids),
                                      dtype=np.intp, count=len(ids))
             self._hull_rows = np.flatnonzero(self._rows != STATIC)
-        rows, order = self._hull_rows, self._rows[self._hull_rows]
+            self._sel = _as_slices(self._hull_rows, self._rows[self._hull_rows])
+        rows, order = self._sel
         o = self._lay_get[pb.BodyFields.POSITION][0]
         self.pos[order] = f[rows, o:o + 2]
         self.angle[order] = f[rows, self._lay_get[pb.BodyFields.ANGLE][0]]
@@ -188,7 +189,7 @@ class Physics:
         for _ in range(self.substeps):
             force = self.forces(v_des)
             rec = self._records()
-            rows, order = self._hull_rows, self._rows[self._hull_rows]
+            rows, order = self._sel
             o = self._lay_set[pb.BodyFields.FORCE][0]
             rec[rows, o:o + 2] = force[order]
             rec[rows, self._lay_set[pb.BodyFields.ANGULAR_VELOCITY][0]] = w[order]
@@ -263,6 +264,14 @@ class Physics:
         """Camera positions: the middle of each hull's bow (N, 2)."""
         c, s = _rot(self.angle)
         return self.pos + self.half[0] * np.stack([c, s], axis=1)
+
+
+def _as_slices(rows: np.ndarray, order: np.ndarray):
+    """(rows, order) index pair, as plain slices when the batch lists the hulls in order."""
+    n = len(rows)
+    if n and np.array_equal(order, np.arange(n)) and np.array_equal(rows, rows[0] + np.arange(n)):
+        return slice(int(rows[0]), int(rows[0]) + n), slice(None)
+    return rows, order
 
 
 def _signed_area(pts) -> float:
