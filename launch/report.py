@@ -106,7 +106,7 @@ def render_trajectories(summary: dict, state: RunState | None, path: Path) -> Pa
     fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
     _draw_obstacles(ax, summary.get("scenario", {}))
     vehicles = summary.get("vehicles", [])
-    first = {"tolc": True, "path": True, "loop": True, "ring": True, "stop": True}
+    first = dict.fromkeys(("tolc", "path", "loop", "ring", "stop", "edge"), True)
 
     def once(key: str, text: str) -> str | None:
         if first[key]:
@@ -139,6 +139,12 @@ def render_trajectories(summary: dict, state: RunState | None, path: Path) -> Pa
         if start is not None:
             ax.annotate(str(v["id"]), start[:2], textcoords="offset points", xytext=(4, 4),
                         fontsize=8, color="darkred")
+    by_id = {v["id"]: v for v in vehicles}
+    for v in vehicles:  # the achieved pyramid: each child to its parent, final truth
+        par = by_id.get(v.get("parent_id"))
+        if par is not None and v.get("final") and par.get("final"):
+            ax.plot([v["final"][0], par["final"][0]], [v["final"][1], par["final"][1]], "-",
+                    color="black", lw=0.6, alpha=0.5, label=once("edge", "final child -> parent"))
     starts = np.array([v["start"][:2] for v in vehicles if v.get("start")], float)
     if len(starts):
         ax.plot(starts[:, 0], starts[:, 1], "o", color="red", ms=5, label="initial position")
