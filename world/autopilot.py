@@ -61,10 +61,6 @@ APPROACH_DECEL = 0.25
 APPROACH_GAIN = 1.5
 
 
-def wrap_pi(a):
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
-
-
 class Autopilots:
     """One autopilot per hull; index k is vehicle ``ids[k]``."""
 
@@ -132,54 +128,59 @@ class Autopilots:
         """World heading (rad) the firmware steers to, given each compass's bias (rad)."""
         return self.target - compass_offset - self.heading_bias
 
-    def control(self, pos, angle, vel, compass_offset) -> tuple[np.ndarray, np.ndarray]:
-        """Commanded ground velocity (N, 2) and yaw rate (N,) for this step."""
-        goal_h = self.true_target(compass_offset)
-        err = wrap_pi(goal_h - angle)
-        turning = _STEERS[self.mode]
-        w = np.where(turning, np.clip(err / self.dt, -self.wmax, self.wmax), 0.0)
-        v = np.zeros_like(vel)
-        moving = self.mode == GO_MOVE
-        if moving.any():
-            rem = self.remaining()
-            mag = np.minimum.reduce([np.full_like(rem, self.vmax),
-                                     np.sqrt(2 * APPROACH_DECEL * np.abs(rem)) + 0.05,
-                                     APPROACH_GAIN * np.abs(rem)])
-            d = np.stack([np.cos(goal_h), np.sin(goal_h)], axis=1)
-            v[moving] = ((np.sign(rem) * mag)[:, None] * d)[moving]
-        holding = ~moving
-        if holding.any():  # station keeping on the hold point (soft, within thrust)
-            pull = np.clip(0.5 * (self.hold_xy - pos), -0.1, 0.1)
-            v[holding] = pull[holding]
+    def control(self, pos, angle, goal_h) -> tuple[np.ndarray, np.ndarray]:
+        """Commanded ground velocity (N, 2) and yaw rate (N,) for this step; ``goal_h`` is
+        :meth:`true_target` of this step."""
+        err = (goal_h - angle + np.pi) % (2 * np.pi) - np.pi
+        w = np.clip(err / self.dt, -self.wmax, self.wmax) * _STEERS[self.mode]
+        # station keeping on the hold point (soft, within thrust) unless moving on a track
+        v = np.clip(0.5 * (self.hold_xy - pos), -0.1, 0.1)
+        m = np.flatnonzero(self.mode == GO_MOVE)
+        if len(m):
+            rem = (self.goal[m] - self.travelled[m]) / np.maximum(self.scale[m], 1e-6)
+            a = np.abs(rem)
+            mag = np.minimum(np.minimum(np.sqrt(2 * APPROACH_DECEL * a) + 0.05,
+                                        APPROACH_GAIN * a), self.vmax)
+            sp = np.copysign(mag, rem)
+            v[m, 0] = sp * np.cos(goal_h[m])
+            v[m, 1] = sp * np.sin(goal_h[m])
         return v, w
 
+    def moving(self) -> np.ndarray:
+        """Indices of the hulls moving along a track (a Go past its turn)."""
+        return np.flatnonzero(self.mode == GO_MOVE)
+
     def update(self, now: float, along: np.ndarray, pos, angle, vel, pushing,
-               compass_offset) -> None:
+               goal_h) -> None:
         """After a physics step: dead reckoning (``along``: each hull's true displacement
-        along its track this step), done / blocked transitions."""
-        active = self.mode == GO_MOVE
-        self.travelled = np.where(active, self.travelled + self.scale * along, self.travelled)
-        err = np.abs(wrap_pi(self.true_target(compass_offset) - angle))
-        speed = np.linalg.norm(vel, axis=1)
-        for k in np.flatnonzero(self.mode == TURN):
-            if err[k] <= math.radians(TURN_TOL_DEG):
-                self._finish(k, HOLD, "done", pos)
-        for k in np.flatnonzero(self.mode == GO_TURN):
-            if err[k] <= math.radians(GO_TURN_TOL_DEG):
-                self.mode[k] = GO_MOVE
-                self.ref_t[k], self.ref_travel[k] = now, self.travelled[k]
-        move = self.mode == GO_MOVE
-        self.push_t = np.where(move & pushing, self.push_t + self.dt, 0.0)
-        rem = self.remaining()
-        for k in np.flatnonzero(move):
-            if abs(rem[k]) < ARRIVED_M and speed[k] < SETTLED_MPS:
+        along its track this step), done / blocked transitions.  ``pushing`` (N,) bool."""
+        m = self.moving()
+        if len(m):
+            self.travelled[m] += self.scale[m] * along[m]
+        t = np.flatnonzero((self.mode == TURN) | (self.mode == GO_TURN))
+        if len(t):
+            err = np.abs((goal_h[t] - angle[t] + np.pi) % (2 * np.pi) - np.pi).tolist()
+            for k, e in zip(t.tolist(), err, strict=True):
+                if self.mode[k] == TURN:
+                    if e <= math.radians(TURN_TOL_DEG):
+                        self._finish(k, HOLD, "done", pos)
+                elif e <= math.radians(GO_TURN_TOL_DEG):
+                    self.mode[k] = GO_MOVE
+                    self.ref_t[k], self.ref_travel[k] = now, self.travelled[k]
+        self.push_t[:] = np.where(pushing & (self.mode == GO_MOVE), self.push_t + self.dt, 0.0)
+        if not len(m):
+            return
+        rem = self.remaining()[m].tolist()
+        speed = np.hypot(vel[m, 0], vel[m, 1]).tolist()
+        for k, r, sp in zip(m.tolist(), rem, speed, strict=True):
+            if abs(r) < ARRIVED_M and sp < SETTLED_MPS:
                 self._finish(k, HOLD, "done", pos)
             elif self.push_t[k] >= PUSH_BLOCK_S - 1e-9:
                 self._finish(k, HOLD, "blocked", pos, "contact")
             elif now - self.ref_t[k] >= self.blocked_after:
                 gained = self.travelled[k] - self.ref_travel[k]
                 if gained < MIN_PROGRESS_FRAC * self.vmax * self.blocked_after and \
-                        abs(rem[k]) > FINAL_APPROACH_M:
+                        abs(r) > FINAL_APPROACH_M:
                     self._finish(k, HOLD, "blocked", pos, "no-progress")
                 self.ref_t[k], self.ref_travel[k] = now, self.travelled[k]
 

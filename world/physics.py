@@ -102,8 +102,8 @@ class Physics:
         self.pos = np.zeros((self.n, 2))
         self.angle = np.zeros(self.n)
         self.vel = np.zeros((self.n, 2))
-        #: per hull, list of unit normals pointing from the hull into what it touches
-        self.touch: list[list[tuple[float, float]]] = [[] for _ in range(self.n)]
+        #: hull index -> unit normals pointing from the hull into what it touches
+        self.touch: dict[int, list[tuple[float, float]]] = {}
         self._rows = self._row_ids = self._hull_rows = np.empty(0, dtype=np.intp)
         self._read()
 
@@ -184,7 +184,7 @@ class Physics:
         """Advance one ``dt`` with commanded ground velocities (N, 2) and yaw rates (N,)."""
         w = np.clip(w_des, -self.wmax, self.wmax)
         self.new_contacts = []
-        self.touch = [[] for _ in range(self.n)]
+        self.touch = {}
         h = self.dt / self.substeps
         for _ in range(self.substeps):
             force = self.forces(v_des)
@@ -227,9 +227,9 @@ class Physics:
                 continue
             nx, ny = float(frow[on]), float(frow[on + 1])
             if a != STATIC:
-                self.touch[a].append((nx, ny))
+                self.touch.setdefault(a, []).append((nx, ny))
             if b != STATIC:
-                self.touch[b].append((-nx, -ny))
+                self.touch.setdefault(b, []).append((-nx, -ny))
             if row[ifc]:
                 va = vel_before[a] if a != STATIC else 0.0
                 vb = vel_before[b] if b != STATIC else 0.0
@@ -243,17 +243,19 @@ class Physics:
         self.contact_max[key] = max(self.contact_max.get(key, 0.0), speed)
         self.new_contacts.append((*key, speed))
 
-    def pushing(self, direction: np.ndarray, cos_min: float = 0.5) -> np.ndarray:
-        """Per hull: touching something within acos(cos_min) of ``direction`` (N, 2 unit)."""
+    def pushing(self, heading: np.ndarray, cos_min: float = 0.5) -> np.ndarray:
+        """Per hull: touching something within acos(cos_min) of the direction ``heading``
+        (rad, N) it is trying to move in."""
         out = np.zeros(self.n, dtype=bool)
-        for k, normals in enumerate(self.touch):
-            if normals:
-                d = direction[k]
-                out[k] = any(nx * d[0] + ny * d[1] >= cos_min for nx, ny in normals)
+        for k, normals in self.touch.items():
+            d = (math.cos(heading[k]), math.sin(heading[k]))
+            out[k] = any(nx * d[0] + ny * d[1] >= cos_min for nx, ny in normals)
         return out
 
     def in_contact(self) -> np.ndarray:
-        return np.array([bool(t) for t in self.touch], dtype=bool)
+        out = np.zeros(self.n, dtype=bool)
+        out[list(self.touch)] = True
+        return out
 
     def poses(self) -> tuple[Pose, ...]:
         deg = np.degrees(self.angle) % 360.0

@@ -190,20 +190,17 @@ class World:
         ph, ap = self.physics, self.autopilot
         self._faults_due()
         self.cameras.take_due(self.t, lambda k: self.compass.read(k, ph.angle[k]))
-        offset = self.compass.offset_rad()
-        v, w = ap.control(ph.pos, ph.angle, ph.vel, offset)
+        goal = ap.true_target(self.compass.offset_rad())
+        v, w = ap.control(ph.pos, ph.angle, goal)
         before = ph.pos.copy()
         ph.step(v, w)
         self.steps += 1
         self.t = self.steps * self.s.world.dt
         disp = ph.pos - before
-        step_len = np.hypot(disp[:, 0], disp[:, 1])
-        self.distance += step_len
+        self.distance += np.hypot(disp[:, 0], disp[:, 1])
         self.odom.accumulate(disp, ap.scale)
-        goal = ap.true_target(offset)
-        track = np.stack([np.cos(goal), np.sin(goal)], axis=1)
-        along = np.einsum("ij,ij->i", disp, track)
-        ap.update(self.t, along, ph.pos, ph.angle, ph.vel, ph.pushing(track), offset)
+        along = disp[:, 0] * np.cos(goal) + disp[:, 1] * np.sin(goal)
+        ap.update(self.t, along, ph.pos, ph.angle, ph.vel, ph.pushing(goal), goal)
         self._contacts.extend(ph.new_contacts)
         return self._outputs()
 
