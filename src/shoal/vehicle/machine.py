@@ -48,7 +48,9 @@ from .share import Sharing
 
 STATUS_S = 2.0
 HB_SOON = (0.3, 1.2)  # s: jitter of an early heartbeat after a state change
-REPAIR = (0.3, 2.5)  # s: jitter before answering a peer's missing table
+REPAIR_OWN = (0.2, 1.0)  # s: jitter before an origin re-sends its own table on request
+REPAIR_BASE, REPAIR_PER_N = 1.0, 0.1  # s: others wait U(base, base + per_n * N)
+REPAIR_HOLDOFF = 4.0  # s: requests for a table just (re)sent are stale heartbeats
 SHARE_RETX = 3.0  # s: first retransmission of the own table, doubled up to heartbeat_s
 OPEN_DELAY = 2.0  # s: the coordinator collects joiners this long before opening an epoch
 MAX_JOIN_HOPS = 3
@@ -89,7 +91,9 @@ class Vehicle:
         self._compass = 0.0
         self._odo = np.zeros(2)
         self._repairs: dict[int, tuple[float, float]] = {}
-        self._tab_seen: dict[int, float] = {}
+        self._tab_seen: dict[int, float] = {}  # last fragment of an origin heard or sent
+        self._tab_heard: dict[int, float] = {}  # last fragment of an origin heard
+        self._holders: set[int] = set()  # members whose heartbeat shows they hold my table
         self._retx = SHARE_RETX
         self._last: dict[str, float] = {}
         self._joiners: set[int] = set()
@@ -133,8 +137,8 @@ class Vehicle:
     def _odometry(self) -> np.ndarray:
         return self._odo.copy()
 
-    def _send(self, payload: bytes, prio: int = DATA, key: object = None) -> None:
-        self.txq.put(payload, prio, key, self.phase)
+    def _send(self, payload: bytes, prio: int = DATA, key: object = None, cancel=None) -> None:
+        self.txq.put(payload, prio, key, self.phase, cancel)
 
     def _flush(self) -> None:
         for payload, phase in self.txq.pop_due(self.now):
@@ -204,6 +208,8 @@ class Vehicle:
         self.outcome = None
         self._repairs.clear()
         self._tab_seen.clear()
+        self._tab_heard.clear()
+        self._holders = set()
         self._joiners.clear()
         self.txq.clear(DATA)
         self._retx = SHARE_RETX
@@ -224,10 +230,13 @@ class Vehicle:
         self._soon("hbsoon", HB_SOON)
         self._check_agreement()
 
-    def _send_table(self, origin: int, entries) -> None:
+    def _send_table(self, origin: int, entries, repair: bool = False) -> None:
+        t0 = self.now
+        heard = self._tab_heard
+        cancel = (lambda: heard.get(origin, -1.0) > t0) if repair else None
         for k, frag in enumerate(ac.encode_table(self.epoch, origin, entries,
                                                  self.sc.channel.max_packet_bytes)):
-            self._send(frag, DATA, ("tab", origin, k))
+            self._send(frag, DATA, ("tab", origin, k), cancel)
 
     def _check_agreement(self) -> None:
         sh = self.sharing
@@ -321,7 +330,7 @@ class Vehicle:
     def _on_tab(self, f: ac.TabFragment) -> None:
         if f.epoch != self.epoch or self.sharing is None:
             return
-        self._tab_seen[f.origin] = self.now
+        self._tab_seen[f.origin] = self._tab_heard[f.origin] = self.now
         if self.sharing.add_fragment(f):
             self._soon("hbsoon", HB_SOON)
             self._check_agreement()
@@ -339,6 +348,8 @@ class Vehicle:
                 return
             self.members.report(src, self.now, self.roster, hb.alive)
             if self.sharing is not None:
+                if hb.have[self.sharing.index[self.vid]]:
+                    self._holders.add(src)
                 self.sharing.on_heartbeat(src, hb)
                 for origin in self.sharing.lacking(hb):
                     self._schedule_repair(origin)
@@ -426,20 +437,26 @@ class Vehicle:
 
     # ================================================================ sharing upkeep
     def _schedule_repair(self, origin: int) -> None:
-        if origin not in self._repairs:
-            self._repairs[origin] = (self.now + float(self.rng.uniform(*REPAIR)), self.now)
-            self._timer("repair", min(d for d, _ in self._repairs.values()))
+        """A peer lacks ``origin``'s table: answer after a jitter (the origin first, the
+        others later, over a window growing with the swarm), unless someone else does."""
+        if origin in self._repairs or self.now - self._tab_seen.get(origin, -1e18) \
+                < REPAIR_HOLDOFF:
+            return
+        lo_hi = REPAIR_OWN if origin == self.vid else (
+            REPAIR_BASE, REPAIR_BASE + REPAIR_PER_N * len(self.roster))
+        self._repairs[origin] = (self.now + float(self.rng.uniform(*lo_hi)), self.now)
+        self._timer("repair", min(d for d, _ in self._repairs.values()))
 
     def _do_repairs(self) -> None:
         for origin, (due, asked) in list(self._repairs.items()):
             if due > self.now + 1e-9:
                 continue
             del self._repairs[origin]
-            if self._tab_seen.get(origin, -1.0) > asked:
+            if self._tab_heard.get(origin, -1.0) > asked:
                 self.counters["repairs_suppressed"] += 1
             elif self.sharing is not None and origin in self.sharing.tables:
                 self.counters["repairs_sent"] += 1
-                self._send_table(origin, self.sharing.tables[origin])
+                self._send_table(origin, self.sharing.tables[origin], repair=True)
         if self._repairs:
             self._timer("repair", min(d for d, _ in self._repairs.values()))
 
@@ -488,7 +505,9 @@ class Vehicle:
         sh = self.sharing
         if sh is None or self.vid not in sh.tables or sh.agreed():
             return
-        self.counters["retransmits"] += 1
-        self._send_table(self.vid, sh.tables[self.vid])
         self._retx = min(2 * self._retx, self.sc.strategy.heartbeat_s)
         self._timer("share", self.now + self._retx)
+        if self._holders >= set(self.members.live(self.roster, self.now)) - {self.vid}:
+            return  # everyone alive holds it: nothing to repeat
+        self.counters["retransmits"] += 1
+        self._send_table(self.vid, sh.tables[self.vid])

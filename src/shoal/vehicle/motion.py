@@ -181,7 +181,8 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
         s = yield from scan(me, valid, ctx.compass())
         obst = obstacle_vectors(s.obstacles, link)
         u = update(own_ord, _measure(ctx, s), expected, obst, e_hat, r=sc.vehicle.length_m,
-                   q=sc.strategy.q, c=sc.strategy.c, eps_tr=eps, stop_rule=sc.strategy.stop_rule)
+                   q=sc.strategy.q, c=sc.strategy.c, eps_tr=eps, stop_rule=sc.strategy.stop_rule,
+                   beta_mode=sc.strategy.beta)
         step, err = np.asarray(u.step, dtype=float), float(np.hypot(*u.error))
         if not u.neighbours:  # nobody of the plan in view: dead reckoning towards the slot
             step = ctx.slot - ctx.position()

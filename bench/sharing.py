@@ -1,0 +1,102 @@
+"""Cost of the sharing phase (Alg. 1 line 4 + digest agreement), in memory, real channel model.
+
+    /work/venv/bin/python bench/sharing.py [--n 6 10 21 55] [--seeds 5] [--loss 0.2]
+
+For each swarm size N and seed: N vehicles spawned at random (density kept constant: a
+square of side 3 * sqrt(N) m, Assumption 1 holds), the default channel (500 bit/s, 64-byte
+packets, 20 % loss), the in-memory harness of tests/vehicle (kinematic fake world, real
+``AcousticChannel``, real ``Vehicle``s).  Measured per vehicle, over the time it spent in
+the ``share`` phase: transmissions and bytes it put on the medium (its own table, repairs
+of others' tables, heartbeats); and the sim seconds from the last vehicle entering
+``share`` (the last scan finished) until the last vehicle planned (agreement reached by
+everyone).  Prints a markdown table (mean over seeds; max over vehicles and seeds).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from shoal import scenario, spawn
+from shoal.vehicle import acoustic as ac
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _harness():
+    spec = importlib.util.spec_from_file_location("harness", ROOT / "tests/vehicle/harness.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["harness"] = mod  # dataclasses look their module up
+    spec.loader.exec_module(mod)
+    return mod.Harness
+
+
+def one(n: int, seed: int, loss: float) -> dict:
+    side = 3.0 * math.sqrt(n)
+    sc = scenario.from_dict({
+        "name": f"share-{n}", "seed": seed, "channel": {"loss": loss},
+        "swarm": {"count": n, "spawn": {"area": [[0.0, 0.0], [side, side]],
+                                        "min_separation": 1.5}}})
+    poses = {p.id: (p.x, p.y, p.heading_deg) for p in spawn.initial_poses(sc)}
+    h = _harness()(sc, poses, seed=seed)
+    entered, planned = {}, {}
+
+    def watch(h) -> bool:
+        for v, veh in h.vehicles.items():
+            if veh.phase == "share" and v not in entered:
+                entered[v] = h.t
+            if veh.plan is not None and v not in planned:
+                planned[v] = h.t
+        return len(planned) == n
+
+    h.run(3000, stop=watch, every=0.1)
+    c = [h.vehicles[v].counters for v in h.ids]
+    pk = np.array([x["tx_packets_share"] for x in c])
+    by = np.array([x["tx_bytes_share"] for x in c])
+    epochs = {h.vehicles[v].epoch for v in h.ids}
+    return {"ok": len(planned) == n and len(epochs) == 1,
+            "pk_mean": pk.mean(), "pk_max": pk.max(), "by_mean": by.mean(), "by_max": by.max(),
+            "t_agree": max(planned.values()) - max(entered.values()) if planned else math.nan,
+            "t_plan": max(planned.values()) if planned else math.nan,
+            "frags": float(np.mean([len(ac.encode_table(
+                (0, 0), v, h.vehicles[v].sharing.tables[v], 64)) for v in h.ids]))}
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--n", type=int, nargs="+", default=[6, 10, 21, 55])
+    p.add_argument("--seeds", type=int, default=5)
+    p.add_argument("--loss", type=float, default=0.2)
+    a = p.parse_args()
+    print(f"sharing phase, channel 500 bit/s, 64-byte packets, loss {a.loss:.0%}, "
+          f"{a.seeds} seeds per N\n")
+    print("| N | agreed | table frags | packets/vehicle mean (max) | bytes/vehicle mean (max) "
+          "| sim s to agreement mean (max) | sim s to last plan | wall s/run |")
+    print("|---|---|---|---|---|---|---|---|")
+    for n in a.n:
+        rows, t0 = [], time.perf_counter()
+        for seed in range(a.seeds):
+            rows.append(one(n, seed, a.loss))
+        wall = (time.perf_counter() - t0) / a.seeds
+        ok = sum(r["ok"] for r in rows)
+
+        def m(key, rows=rows):
+            return float(np.mean([r[key] for r in rows]))
+
+        def mx(key, rows=rows):
+            return float(np.max([r[key] for r in rows]))
+        print(f"| {n} | {ok}/{len(rows)} | {m('frags'):.1f} | {m('pk_mean'):.1f} "
+              f"({mx('pk_max'):.0f}) | {m('by_mean'):.0f} ({mx('by_max'):.0f}) | "
+              f"{m('t_agree'):.1f} ({mx('t_agree'):.1f}) | {m('t_plan'):.1f} | {wall:.1f} |")
+        sys.stdout.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
