@@ -84,7 +84,9 @@ def _shoal(*argv: str) -> tuple[str, ...]:
 def _auth(user: str, creds: dict[str, str] | None) -> tuple[str, ...]:
     if creds is None:
         return ()
-    return ("--user", user, "--password", creds.get(user, SECRET))
+    # "--password=P": a random password may begin with "-", which argparse would take
+    # for an option if it were a separate argument
+    return ("--user", user, f"--password={creds.get(user, SECRET)}")
 
 
 def plan(s: sc.Scenario, out: Path, port: int, run: str,
@@ -107,8 +109,10 @@ def plan(s: sc.Scenario, out: Path, port: int, run: str,
 
 def redact(argv) -> list[str]:
     out = list(argv)
-    for i, a in enumerate(out[:-1]):
-        if a == "--password":
+    for i, a in enumerate(out):
+        if a.startswith("--password="):
+            out[i] = f"--password={SECRET}"
+        elif a == "--password" and i + 1 < len(out):
             out[i + 1] = SECRET
     return out
 

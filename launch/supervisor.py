@@ -189,7 +189,12 @@ class Supervisor:
         self.stop([c for c in self.children if c.pid not in done], timeout)
 
     def redact(self, argv) -> list[str]:
-        return ["<secret>" if a in self.secrets else a for a in argv]
+        out = []
+        for a in argv:
+            for secret in self.secrets:
+                a = a.replace(secret, "<secret>")
+            out.append(a)
+        return out
 
     def records(self) -> list[dict]:
         return [c.record() for c in self.children]

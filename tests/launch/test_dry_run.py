@@ -1,6 +1,7 @@
 """``shoal run --dry-run`` prints every process with a command line its subcommand accepts."""
 
 import importlib
+import importlib.util
 import shlex
 import subprocess
 import sys
@@ -36,6 +37,7 @@ def test_dry_run_lists_router_world_agents_and_recorder(name, count, tmp_path):
         assert argv[argv.index("--id") + 1] == str(i)
         assert argv[argv.index("--connect") + 1] == ep
         assert argv[argv.index("--user") + 1] == f"vehicle{i}"
+        assert "--password=<secret>" in argv
         assert argv[argv.index("--scenario") + 1] == str(tmp_path / "r" / "scenario.json")
     assert "--user world" in procs["world"]
     # a dry run starts nothing and writes nothing
@@ -70,3 +72,21 @@ def test_planned_command_lines_parse(sub, module):
         argv = shlex.split(cmd)[3:]  # drop python -m shoal.launch.cli
         args = cli.build_parser(sub).parse_args(argv)
         assert args.command == sub
+
+
+def test_passwords_starting_with_a_dash_survive_the_command_line(tmp_path):
+    """secrets.token_urlsafe may begin with '-': it must still parse as the password."""
+    for module in ("shoal.world.process", "shoal.agents.process"):
+        if importlib.util.find_spec(module) is None:
+            pytest.skip(f"{module} not built yet")
+    from shoal.launch import run, scenarios
+
+    s = scenarios.load("paper-blender-6")[0]
+    creds = {"world": "-w0rld", "launcher": "-l"} | {f"vehicle{i}": f"--v{i}" for i in range(1, 7)}
+    specs = run.plan(s, tmp_path, 7447, "r-1", creds)
+    for spec in specs[1:]:
+        sub = spec.argv[3]
+        args = cli.build_parser(sub).parse_args(list(spec.argv[3:]))
+        assert args.password == creds[args.user]
+        assert "<secret>" in " ".join(run.redact(spec.argv)) and args.password not in " ".join(
+            run.redact(spec.argv))
