@@ -50,7 +50,8 @@ STATUS_S = 2.0
 HB_SOON = (0.3, 1.2)  # s: jitter of an early heartbeat after a state change
 REPAIR_OWN = (0.2, 1.0)  # s: jitter before an origin re-sends its own table on request
 REPAIR_BASE, REPAIR_PER_N = 1.0, 0.1  # s: others wait U(base, base + per_n * N)
-REPAIR_HOLDOFF = 4.0  # s: requests for a table just (re)sent are stale heartbeats
+REPAIR_HOLDOFF = 1.5  # s: requests for a table just (re)sent are stale heartbeats
+SHARE_HB_S = 3.0  # s: heartbeat period while sharing and not yet planned (they are the NACKs)
 SHARE_RETX = 3.0  # s: first retransmission of the own table, doubled up to heartbeat_s
 OPEN_DELAY = 2.0  # s: the coordinator collects joiners this long before opening an epoch
 MAX_JOIN_HOPS = 3
@@ -225,6 +226,7 @@ class Vehicle:
         self.counters["headings_missed"] += res.headings_missed
         own = self.sharing.set_own(res.entries())
         self._set_phase("share")
+        self._timer("hb", min(self._timers.get("hb", 1e18), self.now + SHARE_HB_S))
         self._send_table(self.vid, own)
         self._timer("share", self.now + self._retx)
         self._soon("hbsoon", HB_SOON)
@@ -481,6 +483,8 @@ class Vehicle:
             self._send(self._heartbeat(), CONTROL, "hb")
             if name == "hb":
                 hb = self.sc.strategy.heartbeat_s
+                if self.phase == "share":
+                    hb = min(hb, SHARE_HB_S)
                 self._timer("hb", self.now + hb * float(self.rng.uniform(0.9, 1.1)))
                 self._check_lost()
         elif name == "status":
