@@ -7,9 +7,11 @@ With ``--tx`` each vehicle also broadcasts a 40-byte acoustic heartbeat per cycl
 channel model's cost, engineer C1's, is then included).  Vehicles are spawned at a constant density (about
 one per 20 m^2, so a camera sees a few neighbours) with one rock per ten vehicles.
 
-Prints the achieved real-time factor (sim seconds per wall second) for each N, for
-``World.step`` + ``World.handle`` (inputs encoded by the scripted vehicles), and with the
-outputs msgpack-encoded as the Zenoh adapter would.  One core, one process.
+Prints the achieved real-time factor (sim seconds per wall second of the world's own work:
+``World.handle`` of the encoded inputs + ``World.step``; the scripted vehicles' time is not
+counted) for each N, and the same with the outputs msgpack-encoded as the Zenoh adapter
+would.  One core, one process; each cell is the best of ``--repeat`` runs because the
+machine is shared.
 
     /work/venv/bin/python bench/world.py [--sizes 10 50 200] [--sim-s 60] [--tx] [--repeat 3]
                                          [--profile N]
@@ -79,17 +81,19 @@ def run(n: int, sim_s: float, encode: bool, tx: bool = False) -> dict:
     w = World(make(n), "bench")
     script = Script(n, w.s.world.dt, tx)
     msgs = 0
-    t0 = time.perf_counter()
+    wall = 0.0   # only the world's own work: handle + step (+ encoding the outputs)
+    clock = time.perf_counter
     while w.t < sim_s - 1e-9:
-        headings = np.degrees(w.physics.angle)
-        for vid, kind, data in script.inputs(w.t, headings):
+        inputs = script.inputs(w.t, np.degrees(w.physics.angle))   # the vehicles' work
+        t0 = clock()
+        for vid, kind, data in inputs:
             w.handle(vid, kind, data)
         out = w.step()
-        msgs += len(out)
         if encode:
             for _, m in out:
                 wire.encode(m)
-    wall = time.perf_counter() - t0
+        wall += clock() - t0
+        msgs += len(out)
     rep = w.report()
     return {"n": n, "sim_s": w.t, "wall_s": wall, "rtf": w.t / wall, "msgs": msgs,
             "frames": rep["camera"]["frames"], "detections": rep["camera"]["detections"],

@@ -49,6 +49,8 @@ from .physics import CAT_ROCK, CAT_WALL, Physics
 
 #: vertical extent of a hull used by the pixel noise model (m; CISCREA ~0.4 m, assumption)
 HULL_HEIGHT_M = 0.4
+#: a camera's cached list of rocks / walls within reach is refreshed after its eye moved this far
+STATIC_MARGIN = 1.0
 _EPS_T = 1e-9
 
 
@@ -109,6 +111,9 @@ class Cameras:
         self._rock_r = np.array(radii, dtype=float)
         (ax0, ay0), (ax1, ay1) = s.world.arena
         self._arena = (ax0, ay0, ax1, ay1)
+        self._static_ref = np.full((n, 2), np.inf)
+        self._near_rocks: list[np.ndarray] = [np.empty(0, dtype=np.intp)] * n
+        self._near_wall = [False] * n
         corners = np.array([[1, 1], [1, -1], [-1, -1], [-1, 1]], dtype=float)
         self._corners = corners * np.array(physics.half)
 
@@ -307,28 +312,43 @@ class Cameras:
 
     def _rays_many(self, ks, eyes=None) -> list[np.ndarray]:
         """Per camera, the ray angles (relative to its heading) whose segment can meet a rock
-        or a wall: an exact prefilter by the rocks' bounding circles and the walls' distance,
-        in one numpy batch."""
-        R, all_rays = self.cfg.range_m, self._ray_angles
+        or a wall: an exact prefilter by the rocks' bounding circles and the walls' distance
+        (numpy), from each camera's cached static neighbourhood."""
+        all_rays = self._ray_angles
         ks = np.asarray(ks, dtype=np.intp)
         th, _, _, eyes = self._eyes(ks) if eyes is None else eyes
-        x0, y0, x1, y1 = self._arena
-        walls = (eyes[:, 0] - x0 < R) | (x1 - eyes[:, 0] < R) | \
-            (eyes[:, 1] - y0 < R) | (y1 - eyes[:, 1] < R)
-        out = [all_rays[:0]] * len(ks)
-        if len(self._rock_r):
-            rel = self._rock_c[None, :, :] - eyes[:, None, :]          # (F, S, 2)
-            d = np.hypot(rel[..., 0], rel[..., 1])
-            fi, r = np.nonzero(d <= R + self._rock_r[None, :])
-            if len(fi):
-                b = np.arctan2(rel[fi, r, 1], rel[fi, r, 0]) - th[fi]
-                rad = self._rock_r[r]
-                span = np.arcsin(np.minimum(1.0, rad / np.maximum(d[fi, r], 1e-12)))
-                span = np.where(d[fi, r] <= rad, np.pi, span) + 1e-9
-                off = (all_rays[None, :] - b[:, None] + np.pi) % (2 * np.pi) - np.pi
-                hit = np.abs(off) <= span[:, None]                     # (pairs, rays)
-                for f in np.unique(fi):
-                    out[f] = all_rays[hit[fi == f].any(axis=0)]
-        for f in np.flatnonzero(walls):
-            out[f] = all_rays
+        self._refresh_static(ks, eyes)
+        out = []
+        for f, k in enumerate(ks.tolist()):
+            rocks = self._near_rocks[k]
+            if self._near_wall[k]:
+                out.append(all_rays)
+            elif not len(rocks):
+                out.append(all_rays[:0])
+            else:
+                rel = self._rock_c[rocks] - eyes[f]
+                d = np.hypot(rel[:, 0], rel[:, 1])
+                rad = self._rock_r[rocks]
+                b = np.arctan2(rel[:, 1], rel[:, 0]) - th[f]
+                span = np.arcsin(np.minimum(1.0, rad / np.maximum(d, 1e-12)))
+                span = np.where(d <= rad, np.pi, span) + 1e-9
+                span = np.where(d <= self.cfg.range_m + rad, span, -1.0)   # out of reach
+                off = (all_rays[:, None] - b[None, :] + np.pi) % (2 * np.pi) - np.pi
+                out.append(all_rays[np.any(np.abs(off) <= span[None, :], axis=1)])
         return out
+
+    def _refresh_static(self, ks: np.ndarray, eyes: np.ndarray) -> None:
+        """Cache, per camera, the rocks within reach of its eye (range + rock radius +
+        :data:`STATIC_MARGIN`) and whether a wall is; recomputed once the eye has moved more
+        than the margin, so the cache never misses a rock or a wall within range."""
+        moved = np.hypot(*(eyes - self._static_ref[ks]).T) > STATIC_MARGIN
+        if not moved.any():
+            return
+        R = self.cfg.range_m + STATIC_MARGIN
+        x0, y0, x1, y1 = self._arena
+        for f in np.flatnonzero(moved).tolist():
+            k, (ex, ey) = int(ks[f]), eyes[f]
+            self._static_ref[k] = eyes[f]
+            self._near_wall[k] = ex - x0 < R or x1 - ex < R or ey - y0 < R or y1 - ey < R
+            d = np.hypot(self._rock_c[:, 0] - ex, self._rock_c[:, 1] - ey)
+            self._near_rocks[k] = np.flatnonzero(d <= R + self._rock_r)

@@ -59,8 +59,8 @@ class Physics:
         self.vmax = v.max_speed
         self.wmax = math.radians(v.yaw_rate_deg_s)
         self.half = (0.5 * v.length_m, 0.5 * v.width_m)
-        self.drag_lin = (v.drag_linear, v.drag_linear * SWAY_DRAG_RATIO)
-        self.drag_quad = (v.drag_quadratic, v.drag_quadratic * SWAY_DRAG_RATIO)
+        self.drag_lin = np.array([v.drag_linear, v.drag_linear * SWAY_DRAG_RATIO])
+        self.drag_quad = np.array([v.drag_quadratic, v.drag_quadratic * SWAY_DRAG_RATIO])
         self.thrust_max = v.drag_linear * v.max_speed + v.drag_quadratic * v.max_speed ** 2
         self.current = np.asarray(s.world.current, dtype=float)
         self.dt = s.world.dt
@@ -99,12 +99,14 @@ class Physics:
         self.contact_max: dict[tuple[int, int], float] = {}
         #: contacts that began during the last step: (a, b, relative speed)
         self.new_contacts: list[tuple[int, int, float]] = []
+        self._rot = np.empty((self.n, 2, 2))
         self.pos = np.zeros((self.n, 2))
         self.angle = np.zeros(self.n)
         self.vel = np.zeros((self.n, 2))
         #: hull index -> unit normals pointing from the hull into what it touches
         self.touch: dict[int, list[tuple[float, float]]] = {}
-        self._rows = self._row_ids = self._hull_rows = np.empty(0, dtype=np.intp)
+        self._rows = self._hull_rows = np.empty(0, dtype=np.intp)
+        self._row_ids = b""
         self._read()
 
     # ------------------------------------------------------------------ construction
@@ -149,10 +151,11 @@ class Physics:
         buf.clear()
         pb.get_space_bodies(self.space, self._fields_get, buf)
         f = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, self._lay_get.float_stride)
-        ids = np.frombuffer(buf.int_buf(), dtype=np.uintp)
-        if len(ids) != len(self._rows) or not np.array_equal(ids, self._row_ids):
+        raw = bytes(buf.int_buf())
+        if raw != self._row_ids:
             # the batch also lists the static body; map rows to hull indices once
-            self._row_ids = ids.copy()
+            ids = np.frombuffer(raw, dtype=np.uintp)
+            self._row_ids = raw
             self._rows = np.fromiter((self._body_index.get(int(i), STATIC) for i in ids),
                                      dtype=np.intp, count=len(ids))
             self._hull_rows = np.flatnonzero(self._rows != STATIC)
@@ -165,20 +168,22 @@ class Physics:
         self.vel[order] = f[rows, o:o + 2]
 
     def forces(self, v_des: np.ndarray) -> np.ndarray:
-        """World-frame force on each hull (thrust toward ``v_des`` + drag), thrust-limited."""
+        """World-frame force on each hull (thrust toward ``v_des`` + drag), thrust-limited.
+
+        In the body frame (surge, sway): drag = -(lin + quad |u|) u on the velocity through
+        the water u; thrust = feed-forward of the drag at the wanted water velocity + a
+        velocity loop m (v_des - v) / TAU_V, its norm clipped to ``thrust_max``."""
         c, s = np.cos(self.angle), np.sin(self.angle)
-        # rows: velocity through the water, wanted velocity through the water, velocity error
+        rot = self._rot
+        rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1] = c, s, -s, c   # world -> body
         w = np.stack([self.vel - self.current, v_des - self.current, v_des - self.vel])
-        ux = w[..., 0] * c + w[..., 1] * s          # body frame: surge
-        uy = w[..., 1] * c - w[..., 0] * s          # sway
+        u = np.einsum("nij,knj->kni", rot, w)
         lin, quad = self.drag_lin, self.drag_quad
-        k = self.mass / TAU_V
-        tx = lin[0] * ux[1] + quad[0] * ux[1] * np.abs(ux[1]) + k * ux[2]
-        ty = lin[1] * uy[1] + quad[1] * uy[1] * np.abs(uy[1]) + k * uy[2]
-        scale = np.minimum(1.0, self.thrust_max / np.maximum(np.hypot(tx, ty), 1e-12))
-        fx = tx * scale - (lin[0] * ux[0] + quad[0] * ux[0] * np.abs(ux[0]))
-        fy = ty * scale - (lin[1] * uy[0] + quad[1] * uy[0] * np.abs(uy[0]))
-        return np.stack([c * fx - s * fy, s * fx + c * fy], axis=1)
+        thrust = u[1] * (lin + quad * np.abs(u[1])) + (self.mass / TAU_V) * u[2]
+        norm = np.sqrt(np.einsum("ni,ni->n", thrust, thrust))
+        scale = np.minimum(1.0, self.thrust_max / np.maximum(norm, 1e-12))
+        body = thrust * scale[:, None] - u[0] * (lin + quad * np.abs(u[0]))
+        return np.einsum("nji,nj->ni", rot, body)
 
     def step(self, v_des: np.ndarray, w_des: np.ndarray) -> None:
         """Advance one ``dt`` with commanded ground velocities (N, 2) and yaw rates (N,)."""

@@ -11,7 +11,7 @@ import pytest
 from shoal.world.sim import World
 
 from shoal import obstacles as obs
-from shoal import scenario
+from shoal import scenario, wire
 
 EXACT = ["noise.img_frac=0.0", "noise.compass_deg=0.0", "camera.dropout=0.0"]
 CERTAIN = ["camera.falloff_start=1.0", "camera.p_at_range=1.0"]
@@ -225,3 +225,23 @@ spawn = {{ area = [[-8.0, -8.0], [8.0, 8.0]], min_separation = 1.0 }}
     c = every.cameras.take_many(ks, [1] * 14, 0.0, [33.0] * 14)
     assert [f.obstacles for f in c] == [f.obstacles for f in a]
     assert sum(len(f.obstacles) for f in a) > 0 and sum(len(f.neighbours) for f in a) > 0
+
+
+def test_cached_ray_prefilter_stays_exact_while_hulls_move():
+    rocks = ("[[obstacles]]\ncircle = { center = [9.0, 1.5], radius = 1.0 }\n"
+             "[[obstacles]]\npolygon = [[14.0, -3.0], [16.0, -3.0], [15.0, -1.0]]\n"
+             "[world]\narena = [[-30.0, -12.0], [30.0, 12.0]]\n")
+    w = World(make([(0.0, 0.0, 0.0), (-2.0, 0.0, 0.0)], rocks, EXACT), "r")
+    w.handle(1, "cmd", wire.encode(wire.Cmd(src=1, seq=1, t=0.0,
+                                            action=wire.Go(distance_m=25.0, heading_deg=0.0))))
+    cams, hits, frames_seen = w.cameras, 0, 0
+    while w.t < 60.0:
+        w.step()
+        for k in (0, 1):
+            err = 0.0
+            fast = cams._obstacles(k, err, cams._rays_many([k])[0])
+            full = cams._obstacles(k, err, cams._ray_angles)
+            assert fast == full, (w.t, k)
+            hits += len(full)
+            frames_seen += 1
+    assert hits > 50 and frames_seen == 2 * w.steps
