@@ -81,6 +81,7 @@ class Cameras:
         n = physics.n
         self.K = intrinsics(self.cfg.hfov_deg, self.cfg.width_px, self.cfg.height_px)
         self.half_fov = math.radians(self.cfg.hfov_deg) / 2
+        self._cos_half, self._sin_half = math.cos(self.half_fov), math.sin(self.half_fov)
         self.hull_r = math.hypot(*physics.half)
         self.pending: list[deque[int]] = [deque() for _ in range(n)]
         self._waiting: set[int] = set()
@@ -198,13 +199,13 @@ class Cameras:
         mask = (d2 <= cfg.range_m ** 2) & (d2 >= cfg.min_range_m ** 2)
         mask[np.arange(len(ks)), ks] = False
         fi, j = np.nonzero(mask)
-        if len(fi):   # bearing prefilter on the few in range, then the exact image test
+        if len(fi):   # field-of-view prefilter on the few in range, then the exact image test
             rx, ry = rel[fi, j, 0], rel[fi, j, 1]
             fwd = rx * c[fi] + ry * s[fi]
-            bearing = np.abs(np.arctan2(ry * c[fi] - rx * s[fi], np.maximum(fwd, 1e-9)))
-            margin = np.arctan2(self.hull_r, np.maximum(fwd, 1e-9))
-            sure = (fwd > 0) & (bearing <= self.half_fov)   # centre in view: so is the hull
-            edge = ~sure & (fwd > -self.hull_r) & (bearing <= self.half_fov + margin)
+            # distance of the centre outside the nearer edge of the field-of-view wedge
+            out = np.abs(ry * c[fi] - rx * s[fi]) * self._cos_half - fwd * self._sin_half
+            sure = (fwd > 0) & (out <= 0)      # centre in view: so is (part of) the hull
+            edge = ~sure & (out <= self.hull_r) & (fwd > -self.hull_r)
             if edge.any():
                 e = np.flatnonzero(edge)
                 sure[e[self._in_image(j[e], eyes[fi[e]], c[fi[e]], s[fi[e]])]] = True
@@ -220,6 +221,8 @@ class Cameras:
         dist = np.hypot(own[:, 0], own[:, 1])
         bearing = np.arctan2(own[:, 1] * c[fi] - own[:, 0] * s[fi],
                              own[:, 0] * c[fi] + own[:, 1] * s[fi])
+        if len(ks) == 1:
+            return [(j, dist, bearing)]
         cut = [0, *np.searchsorted(fi, np.arange(1, len(ks))).tolist(), len(fi)]
         return [(j[a:b], dist[a:b], bearing[a:b]) for a, b in zip(cut[:-1], cut[1:], strict=True)]
 
