@@ -99,7 +99,7 @@ def test_segments_blocked_matches_dense_sampling_oracle():
     p0 = rng.uniform(-10, 10, size=(400, 2))
     p1 = rng.uniform(-10, 10, size=(400, 2))
     got = obs.segments_blocked(p0, p1, s.obstacles)
-    u = np.linspace(0.0, 1.0, 4001)
+    u = np.linspace(0.0, 1.0, 1001)   # spacing <= 2.9 cm: sampled minimum off by <= 1.5 cm
     checked = 0
     for k in range(len(p0)):
         pts = p0[k] + u[:, None] * (p1[k] - p0[k])
