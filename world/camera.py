@@ -49,6 +49,8 @@ from .physics import CAT_ROCK, CAT_WALL, Physics
 
 #: vertical extent of a hull used by the pixel noise model (m; CISCREA ~0.4 m, assumption)
 HULL_HEIGHT_M = 0.4
+#: frame requests a camera queues at most (a flood of Frame commands is refused beyond)
+MAX_PENDING = 64
 #: a camera's cached list of rocks / walls within reach is refreshed after its eye moved this far
 STATIC_MARGIN = 1.0
 _EPS_T = 1e-9
@@ -119,9 +121,13 @@ class Cameras:
         self._corners = corners * np.array(physics.half)
 
     # ------------------------------------------------------------------ requests
-    def request(self, k: int, seq: int) -> None:
+    def request(self, k: int, seq: int) -> bool:
+        """Queue a frame request; False (refused) when :data:`MAX_PENDING` are waiting."""
+        if len(self.pending[k]) >= MAX_PENDING:
+            return False
         self.pending[k].append(seq)
         self._waiting.add(k)
+        return True
 
     def take_due(self, now: float, compass_read) -> None:
         """Take every frame allowed by ``now``; ``compass_read(k)`` is the compass (deg)."""

@@ -119,7 +119,9 @@ class World:
         lag = max(0.0, self.t - msg.t)
         self._lag_max, self._lag_sum = max(self._lag_max, lag), self._lag_sum + lag
         if isinstance(msg.action, wire.Frame):
-            self.cameras.request(k, msg.seq)
+            if not self.cameras.request(k, msg.seq):
+                self.accepted[kind] -= 1
+                self._drop(kind, "frame_queue_full")
         else:
             self.autopilot.command(k, msg.seq, msg.action, self.t, self.physics.pos[k])
 

@@ -5,6 +5,7 @@ import math
 import msgspec
 import numpy as np
 import pytest
+from shoal.world.camera import MAX_PENDING
 from shoal.world.sim import World
 
 from shoal import keys, scenario, wire
@@ -200,3 +201,23 @@ def test_faults_scheduled_and_injected_and_bad_ones_counted():
         ["fault", "fault-rejected", "fault-rejected", "fault-rejected"]
     assert w.report()["faults"][-1] == {"t": pytest.approx(2.5), "kind": "compass-bias",
                                         "vehicle": 1, "one_way": False, "value": 30.0}
+
+
+def test_blackout_frames_fail_until_the_fault_ends_and_frame_floods_are_refused():
+    s = make(sets=["camera.dropout=0.0", "camera.frame_interval_s=0.0"])
+    w = World(s, "r")
+    result = {}
+    for at in (0.5, 1.5, 2.9, 3.1):   # scenario: vehicle 2 blacked out from 1.0 s for 2.0 s
+        while w.t < at - 1e-9:
+            for key, m in w.step():
+                if key == keys.agent("r", 2, "sense") and m.frame is not None:
+                    result[m.frame.seq] = m.frame.ok
+        w.handle(2, "cmd", cmd(2, int(at * 10), wire.Frame(), w.t))
+    for _ in range(10):
+        for key, m in w.step():
+            if key == keys.agent("r", 2, "sense") and m.frame is not None:
+                result[m.frame.seq] = m.frame.ok
+    assert result == {5: True, 15: False, 29: False, 31: True}
+    for i in range(MAX_PENDING + 10):
+        w.handle(3, "cmd", cmd(3, 100 + i, wire.Frame(), w.t))
+    assert w.drops["cmd"] == {"frame_queue_full": 10}
