@@ -15,8 +15,8 @@ and delivered ``latency_s`` of sim time later.  For each frame:
    the image, its centre is within [``min_range_m``, ``range_m``] of the camera, and the line
    of sight from the camera to its centre is clear: ``space.segment_query_first`` ignoring the
    observer's own hull must hit the target first (rocks, walls and other hulls occlude).
-4. Detection probability 1 up to ``falloff_start * range_m``, then linear to ``p_at_range``
-   at ``range_m``.
+4. Detection probability (of the camera-to-target range) 1 up to ``falloff_start *
+   range_m``, then linear to ``p_at_range`` at ``range_m``.
 5. Noise (``[noise] image``): ``paper`` — the paper's delta_img: range error uniform within
    +-img_frac * d_e and bearing error uniform within +-img_frac * phi_e (simulation section:
    "both within +-10 % of d_e and phi_e"); ``pixel`` — Gaussian pixel noise (``pixel_px``)
@@ -191,12 +191,13 @@ class Cameras:
         eyes = self.ph.pos[ks] + self.ph.half[0] * np.stack([c, s], axis=1)
         return th, c, s, eyes
 
-    def visible(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def visible(self, k: int):
         """Hull indices in view of camera k (noise-free), their ranges and bearings (rad,
-        relative to the observer's heading, from the observer's centre)."""
+        relative to the observer's heading, from the observer's centre) and their ranges
+        from the camera."""
         return self.visible_many([k])[0]
 
-    def visible_many(self, ks, eyes=None) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    def visible_many(self, ks, eyes=None) -> list[tuple[np.ndarray, ...]]:
         ph, cfg = self.ph, self.cfg
         ks = np.asarray(ks, dtype=np.intp)
         th, c, s, eyes = self._eyes(ks) if eyes is None else eyes
@@ -227,10 +228,12 @@ class Cameras:
         dist = np.hypot(own[:, 0], own[:, 1])
         bearing = np.arctan2(own[:, 1] * c[fi] - own[:, 0] * s[fi],
                              own[:, 0] * c[fi] + own[:, 1] * s[fi])
+        optical = np.sqrt(d2[fi, j])
         if len(ks) == 1:
-            return [(j, dist, bearing)]
+            return [(j, dist, bearing, optical)]
         cut = [0, *np.searchsorted(fi, np.arange(1, len(ks))).tolist(), len(fi)]
-        return [(j[a:b], dist[a:b], bearing[a:b]) for a, b in zip(cut[:-1], cut[1:], strict=True)]
+        return [(j[a:b], dist[a:b], bearing[a:b], optical[a:b])
+                for a, b in zip(cut[:-1], cut[1:], strict=True)]
 
     def _in_image(self, idx, eyes, c, s) -> np.ndarray:
         """Does hull idx[m] appear in the image of the camera at eyes[m] looking along
@@ -255,11 +258,13 @@ class Cameras:
         row_ok = 0 <= self.K[1, 2] < self.cfg.height_px
         return front.any(axis=1) & (umax >= 0) & (umin < self.cfg.width_px) & row_ok
 
-    def _neighbours(self, k: int, rng, compass_rad: float, idx, d, phi
+    def _neighbours(self, k: int, rng, compass_rad: float, idx, d, phi, optical
                     ) -> tuple[wire.Detection, ...]:
+        """Detections from the hulls in view: idx, centre-to-centre range d and bearing phi,
+        camera-to-centre range ``optical`` (what the detection probability depends on)."""
         if not len(idx):
             return ()
-        keep = rng.random(len(idx)) < detection_probability(d, self.cfg)
+        keep = rng.random(len(idx)) < detection_probability(optical, self.cfg)
         idx, d, phi = idx[keep], d[keep], phi[keep]
         if self.noise.image == "paper":
             f = self.noise.img_frac

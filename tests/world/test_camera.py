@@ -245,3 +245,18 @@ def test_cached_ray_prefilter_stays_exact_while_hulls_move():
             hits += len(full)
             frames_seen += 1
     assert hits > 50 and frames_seen == 2 * w.steps
+
+
+def test_detection_probability_falls_linearly_beyond_falloff_start():
+    # observer at the origin looking along +x; targets at 4 m (certain) and 6 m
+    pos = [(0.0, 0.0, 0.0), (4.0 + 0.275, 1.0, 90.0), (6.0 + 0.275, -1.0, 90.0)]
+    w = World(make(pos, "", EXACT), "r")
+    cam = w.s.camera
+    d6 = float(np.linalg.norm(w.physics.pos[2] - w.physics.pos[0] - [0.275, 0.0]))  # from the eye
+    start = cam.falloff_start * cam.range_m
+    expect = 1.0 - (d6 - start) / (cam.range_m - start) * (1.0 - cam.p_at_range)
+    fr = frames(w, 0, 3000)
+    seen_near = sum(any(d.id == 2 for d in f.neighbours) for f in fr) / len(fr)
+    seen_far = sum(any(d.id == 3 for d in f.neighbours) for f in fr) / len(fr)
+    assert seen_near == 1.0
+    assert abs(seen_far - expect) < 0.03 and expect < 0.8

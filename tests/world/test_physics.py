@@ -149,9 +149,9 @@ def test_head_on_hulls_record_the_contact_speed_and_both_block():
 def test_paper_move_error_stays_within_move_frac_and_uses_the_band():
     frac = 0.1
     ratios = []
-    for seed in range(3):
+    for seed in range(5):
         w = World(make([(0.0, 0.0, 0.0)], seed=seed, sets=[f"noise.move_frac={frac}"]), "r")
-        for k in range(8):
+        for k in range(5):
             start = w.physics.pos[0].copy()
             heading = 90.0 * k
             cmd(w, 1, k + 1, wire.Go(distance_m=3.0, heading_deg=heading))
