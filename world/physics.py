@@ -172,7 +172,8 @@ class Physics:
 
         In the body frame (surge, sway): drag = -(lin + quad |u|) u on the velocity through
         the water u; thrust = feed-forward of the drag at the wanted water velocity + a
-        velocity loop m (v_des - v) / TAU_V, its norm clipped to ``thrust_max``."""
+        velocity loop m (v_des - v) / TAU_V, its norm limited to ``thrust_max`` by cutting the
+        surge first (the sway keeps the hull on its track across a current)."""
         c, s = np.cos(self.angle), np.sin(self.angle)
         rot = self._rot
         rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1] = c, s, -s, c   # world -> body
@@ -180,9 +181,12 @@ class Physics:
         u = np.einsum("nij,knj->kni", rot, w)
         lin, quad = self.drag_lin, self.drag_quad
         thrust = u[1] * (lin + quad * np.abs(u[1])) + (self.mass / TAU_V) * u[2]
-        norm = np.sqrt(np.einsum("ni,ni->n", thrust, thrust))
-        scale = np.minimum(1.0, self.thrust_max / np.maximum(norm, 1e-12))
-        body = thrust * scale[:, None] - u[0] * (lin + quad * np.abs(u[0]))
+        # saturation keeps the sway (holding the track across a current) before the surge
+        tmax = self.thrust_max
+        sway = np.clip(thrust[:, 1], -tmax, tmax)
+        room = np.sqrt(tmax * tmax - sway * sway)
+        body = np.stack([np.clip(thrust[:, 0], -room, room), sway], axis=1) \
+            - u[0] * (lin + quad * np.abs(u[0]))
         return np.einsum("nji,nj->ni", rot, body)
 
     def step(self, v_des: np.ndarray, w_des: np.ndarray) -> None:

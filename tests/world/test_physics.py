@@ -177,3 +177,19 @@ def test_physical_move_error_is_a_per_hull_scale():
     for k in range(2):
         true = w.physics.pos[k, 0]
         assert true == pytest.approx(5.0 / scale[k], abs=0.02)
+
+
+def test_a_cross_current_within_thrust_is_compensated_on_track_and_at_hold():
+    w = World(make([(0.0, 0.0, 0.0)], "[world]\ncurrent = [0.0, 0.2]\n"), "r")
+    cmd(w, 1, 1, wire.Go(distance_m=10.0, heading_deg=0.0))
+    worst = 0.0
+    ap = None
+    while ap is None or ap.state != "done":
+        ap = last_autopilot(w.step(), 1) or ap
+        worst = max(worst, abs(w.physics.pos[0, 1]))
+        assert w.t < 60
+    assert worst < 0.15 and w.physics.pos[0, 0] == pytest.approx(10.0, abs=0.05)
+    held = w.physics.pos[0].copy()
+    for _ in range(400):   # 20 s holding against the current
+        w.step()
+    assert np.linalg.norm(w.physics.pos[0] - held) < 0.1
