@@ -335,10 +335,11 @@ class Launch:
                 return
             for child in (router, world):
                 if child.poll() is not None:
-                    if child is world and child.exit_code == 0 and \
-                            self.state.t >= 0.99 * self.s.run.max_sim_s:
-                        self.end_reason = "world reached max_sim_s"
-                        return
+                    if child is world and child.exit_code == 0:
+                        why = self.world_stop_reason()
+                        if why == "max_sim_s":  # it stops itself there; the last Clock
+                            self.end_reason = "world reached max_sim_s"  # may be in flight
+                            return
                     self.failure = (f"{child.name} died unexpectedly "
                                     f"({describe_exit(child.exit_code)}) at t={self.state.t:.1f} s"
                                     + (f": {child.tail()}" if child.tail() else ""))
@@ -360,6 +361,13 @@ class Launch:
                 self.progress.draw(now, self.progress_line(now))
             if n == 0:
                 time.sleep(0.005)
+
+    def world_stop_reason(self) -> str:
+        """The world's own stop reason from DIR/world.json ("" if it wrote none)."""
+        try:
+            return str(json.loads((self.out / "world.json").read_text()).get("stop_reason", ""))
+        except (OSError, ValueError, AttributeError):
+            return ""
 
     def progress_line(self, wall: float) -> str:
         from .summary import live_errors
