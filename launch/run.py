@@ -463,6 +463,8 @@ def execute(args, s: sc.Scenario, out: Path) -> int:
     port = args.port or free_port()
     run = run_name(s)
     out.mkdir(parents=True, exist_ok=True)
+    for stale in ("world.json", "summary.json", "pids.json", "replay.mp4"):
+        (out / stale).unlink(missing_ok=True)  # a reused DIR must not mix two runs
     scenarios.write_resolved(out, s)
     creds = None
     if not args.no_acl:
