@@ -417,6 +417,16 @@ class Launch:
             self.recorder.close()
 
 
+def cpu_seconds() -> dict:
+    """CPU seconds used by the launcher (recorder included) and by its waited-for children:
+    with two cores, their sum over the wall time says how loaded the machine was."""
+    import resource
+
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(
+        resource.RUSAGE_CHILDREN)
+    return {"launcher": me.ru_utime + me.ru_stime, "children": kids.ru_utime + kids.ru_stime}
+
+
 def _check_exits(records: list[dict]) -> list[str]:
     return [f"{r['name']} (pid {r['pid']}): {describe_exit(r['exit_code'])}"
             for r in records if r["exit_code"] != 0]
@@ -440,6 +450,7 @@ def finish(launch: Launch, wall0: float, converged: bool) -> dict | None:
                        processes=launch.sup.records(), wall_s=time.monotonic() - wall0,
                        run_wall_s=run_wall, converged=converged, end_reason=launch.end_reason,
                        extra={"run": launch.run, "failure": launch.failure,
+                              "cpu_s": cpu_seconds(),
                               "recorder": {"messages": launch.recorder.count,
                                            "raw": launch.recorder.raw_count}
                               if launch.recorder else None})
