@@ -20,6 +20,7 @@ One step at sim time t -> t + dt:
 """
 
 import math
+from collections.abc import Iterator, Mapping
 
 import msgspec
 import numpy as np
@@ -40,6 +41,23 @@ from .sensors import Compass, Odometry
 WORLD_FAULTS = ("partition", "loss", "delay", "duplicate", "reorder", "blackout", "misread",
                 "compass-bias")
 _EPS = 1e-9
+
+
+class _LivePositions(Mapping):
+    """vid -> (x, y) read from the physics' position array at the time of the lookup."""
+
+    def __init__(self, pos: np.ndarray, index: dict[int, int]):
+        self._pos, self._index = pos, index
+
+    def __getitem__(self, vid) -> tuple[float, float]:
+        k = self._index[int(vid)]
+        return float(self._pos[k, 0]), float(self._pos[k, 1])
+
+    def __iter__(self) -> Iterator[VehicleId]:
+        return (VehicleId(v) for v in self._index)
+
+    def __len__(self) -> int:
+        return len(self._index)
 
 
 class World:
@@ -76,7 +94,7 @@ class World:
         self._contacts: list[tuple[int, int, float]] = []
         self._sense_every = max(1, round(1.0 / (s.world.sense_hz * s.world.dt)))
         self._truth_every = max(1, math.floor(1.0 / (s.world.truth_hz * s.world.dt) + _EPS))
-        self._pos_cache: tuple[int, dict] | None = None
+        self._positions = _LivePositions(self.physics.pos, self._index)
         self._sense_keys = [keys.agent(run, v, "sense") for v in self.ids]
         self._rx_keys = {int(v): keys.agent(run, v, "rx") for v in self.ids}
         self._clock_key, self._truth_key = keys.world(run, "clock"), keys.world(run, "truth")
@@ -87,13 +105,9 @@ class World:
         d = self.drops.setdefault(kind, {})
         d[reason] = d.get(reason, 0) + 1
 
-    def positions(self) -> dict[VehicleId, tuple[float, float]]:
-        """True positions now (for the channel), cached per step."""
-        if self._pos_cache is None or self._pos_cache[0] != self.steps:
-            pos = self.physics.pos
-            self._pos_cache = (self.steps, {v: (float(pos[k, 0]), float(pos[k, 1]))
-                                            for k, v in enumerate(self.ids)})
-        return self._pos_cache[1]
+    def positions(self) -> Mapping[VehicleId, tuple[float, float]]:
+        """True positions now (for the channel): a live read-only view, no copy per step."""
+        return self._positions
 
     def handle(self, vid: VehicleId, kind: str, data: bytes) -> None:
         """Raw bytes from ``agent/<vid>/<kind>``; bad ones are dropped and counted."""
