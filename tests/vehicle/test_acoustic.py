@@ -36,10 +36,15 @@ def test_table_round_trip_within_packet_size(epoch, origin, ents, max_bytes):
 def test_heartbeat_and_epoch_round_trip(epoch, roster, data):
     n = len(roster)
     bm = st.lists(st.booleans(), min_size=n, max_size=n)
+    width = data.draw(st.sampled_from(ac.AGE_BITS))
+    ages = tuple(data.draw(st.lists(st.integers(0, 2**width - 1), min_size=n, max_size=n))) \
+        if width else ()
     hb = ac.Heartbeat(epoch, data.draw(st.sampled_from(ac.PHASES)), data.draw(st.booleans()),
                       data.draw(st.integers(0, 2**32 - 1)), n, tuple(data.draw(bm)),
-                      tuple(data.draw(bm)), tuple(data.draw(bm)))
-    assert ac.decode(ac.encode_heartbeat(hb)) == hb
+                      tuple(data.draw(bm)), ages, width)
+    enc = ac.encode_heartbeat(hb)
+    assert len(enc) == ac.hb_size(n, width)
+    assert ac.decode(enc) == hb
     coord_id = min(roster)
     a = ac.decode(ac.encode_epoch((epoch[0], coord_id), roster))
     assert a == ac.EpochAnnounce((epoch[0], coord_id), tuple(sorted(roster)))
@@ -62,7 +67,7 @@ def test_random_bytes_only_raise_packet_error(data):
 @pytest.mark.parametrize("payload", [
     ac.encode_table((1, 1), 3, [(j, 0.37 * j, -1.1 * j) for j in range(1, 9)], 64)[0],
     ac.encode_heartbeat(ac.Heartbeat((2, 1), "share", True, 0xDEADBEEF, 10, (True,) * 10,
-                                     (False,) * 10, (True, False) * 5)),
+                                     (False,) * 10, tuple(range(10)), 4)),
     ac.encode_epoch((4, 2), [2, 3, 5, 8, 13]),
     ac.encode_join(ac.Join((1, 1), 4, ac.JOIN_IN, 0, 77)),
 ])
@@ -84,4 +89,14 @@ def test_capacity_limits_are_clear_errors():
 
 def test_default_channel_fits_eight_entries_per_fragment():
     assert ac.entries_per_fragment(64) == 8
-    assert ac.hb_size(55) <= 64
+    assert ac.best_age_bits(55, 64) == 4 and ac.hb_size(55, 4) <= 64
+    widths = [ac.best_age_bits(n, 64) for n in range(1, 200)]
+    assert widths == sorted(widths, reverse=True)  # finer ages for smaller swarms
+    for n, w in zip(range(1, 200), widths, strict=True):
+        assert (w > 0) == (ac.hb_size(n, 1) <= 64)
+        if w:
+            assert ac.hb_size(n, w) <= 64
+            ac.check_capacity(64, n)
+        else:
+            with pytest.raises(ValueError):
+                ac.check_capacity(64, n)

@@ -24,7 +24,7 @@ def frags(epoch, origin, ents, max_bytes=40):
 def hb(sh: Sharing, digest=None) -> ac.Heartbeat:
     n = len(sh.roster)
     return ac.Heartbeat(sh.epoch, "share", False, sh.digest if digest is None else digest, n,
-                        sh.have_bits(), sh.agree_bits(), (True,) * n)
+                        sh.have_bits(), sh.agree_bits())
 
 
 def full(me: int, tabs, order_seed: int = 0) -> Sharing:

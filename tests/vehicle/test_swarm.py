@@ -119,6 +119,24 @@ def test_lost_peer_triggers_rebuild_with_n_minus_1_distinct_slots(seed, victim):
     assert victim in st.lost and victim not in st.members
 
 
+def test_multi_hop_line_agrees_without_false_losses():
+    """Acoustic range 6 m, vehicles 5 m apart on a line: each hears only its neighbours.
+    Tables, agreement and liveness must all travel multi-hop; nobody may be declared lost."""
+    n = 7
+    poses = {v: (5.0 * (v - 1), 0.5 * (v % 2), 0.0) for v in range(1, n + 1)}
+    sc = scenario.from_dict({"name": "line", "seed": 2, "channel": {"range_m": 6.0},
+                             "swarm": {"count": n, "positions": [list(p) for p in
+                                                                 poses.values()]}})
+    h = Harness(sc, poses, seed=2, algo=ALGO)
+    h.run(900, stop=lambda h: h.all_in(("arrived",)))
+    assert h.all_in(("arrived",)), h.phases()
+    assert_safe(h)
+    assert {h.vehicles[v].plan.epoch for v in h.ids} == {(0, 0)}  # no epoch change
+    assert sum(h.vehicles[v].counters["repairs_sent"] for v in h.ids) > 0  # relayed
+    assert h.channel.accounting()["packets_dropped"].get("range", 0) > 0
+    assert formation_error(h) < 0.05
+
+
 def test_late_vehicle_joins_instead_of_starting_a_conflicting_round():
     sc, poses = make(6, 4, strategy={"heartbeat_s": 4.0, "lost_after_s": 15.0})
     h = Harness(sc, poses, seed=4, algo=ALGO, start_at={3: 70.0})
@@ -161,8 +179,8 @@ def test_malformed_payloads_are_counted_not_raised():
     digest, phase = v.plan.digest, v.phase
     rng = np.random.default_rng(0)
     good = ac.encode_heartbeat(ac.Heartbeat((0, 0), "share", False, 1, 4, (True,) * 4,
-                                            (True,) * 4, (True,) * 4))
-    junk = [b"", b"\x00", bytes(rng.integers(0, 256, 40, dtype=np.uint8)), good[:-1] + b"\x00",
+                                            (True,) * 4, (0,) * 4, 4))
+    junk = [b"", b"\x00", bytes(rng.integers(0, 256, 40, dtype=np.uint8)), good[:-1] + bytes([good[-1] ^ 0xFF]),
             bytes([0x21]) + good[1:], good[:5] + ac._CRC.pack(0)]
     before = sum(n for k, n in v.counters.items() if k.startswith("rx_drop_"))
     for payload in junk * 5:

@@ -18,9 +18,11 @@ Kinds:
   tables of one origin never mix), fragment index and count, neighbour count, then
   ``(j u16, x i16, y i16)`` entries.
 * ``HB``   heartbeat and digest announcement: epoch, phase, flags, digest (u32, 0 = none
-  yet), then three bitmaps over the epoch's roster (sorted, bit k = k-th member): tables
-  held (``have``), members heard announcing the same digest (``agree``), members heard
-  recently (``alive``).
+  yet), then two bitmaps over the epoch's roster (sorted, bit k = k-th member): tables
+  held (``have``), members heard announcing the same digest (``agree``); then the sender's
+  *freshness* of every member, ``age_bits`` (0, 1, 2 or 4, in the flags) bits each: bucket
+  ``k`` means "evidence of life younger than (k + 1) * lost_after / 2**age_bits", the top
+  value "none" (docs/protocol.md, liveness).
 * ``EPOCH`` a coordinator's roster for a new epoch: bitmap over ids 1..8*len.
 * ``JOIN`` a vehicle outside the current epoch (late, restarted, excluded) or in conflict
   asks the coordinator for an epoch that includes it; relayed a bounded number of hops.
@@ -42,6 +44,8 @@ PHASES = ("scan", "share", "plan", "transit", "adwcc", "arrived", "consensus", "
 PHASE_CODE = {p: k for k, p in enumerate(PHASES)}
 #: HB flag: the sender has planned in this epoch (its digest is final)
 FLAG_COMMITTED = 1
+#: HB flags bits 1-3: log2 of age_bits + 1 (0: no ages)
+AGE_BITS = (0, 1, 2, 4)
 #: JOIN reasons
 JOIN_IN, JOIN_CONFLICT = 0, 1
 
@@ -88,7 +92,8 @@ class Heartbeat:
     nroster: int
     have: tuple[bool, ...]
     agree: tuple[bool, ...]
-    alive: tuple[bool, ...]
+    ages: tuple[int, ...] = ()  # per roster member, 0 .. 2**age_bits - 1 (top = none)
+    age_bits: int = 0
 
 
 @dataclass(frozen=True, slots=True)
@@ -146,8 +151,27 @@ def entries_per_fragment(max_bytes: int) -> int:
     return (max_bytes - _TAB_HEAD.size - _CRC.size) // _ENTRY.size
 
 
-def hb_size(nroster: int) -> int:
-    return _HB_HEAD.size + 3 * ((nroster + 7) // 8) + _CRC.size
+def hb_size(nroster: int, age_bits: int = 1) -> int:
+    return _HB_HEAD.size + 2 * ((nroster + 7) // 8) + (nroster * age_bits + 7) // 8 + _CRC.size
+
+
+def best_age_bits(nroster: int, max_bytes: int) -> int:
+    """The finest age resolution whose heartbeat fits the packet (0 if none does)."""
+    return max((b for b in AGE_BITS if hb_size(nroster, b) <= max_bytes), default=0)
+
+
+def pack(values: Sequence[int], width: int) -> bytes:
+    """Little-endian bit packing of ``width``-bit values (width 1, 2 or 4)."""
+    out = bytearray((len(values) * width + 7) // 8)
+    for k, v in enumerate(values):
+        pos = k * width
+        out[pos >> 3] |= (int(v) & ((1 << width) - 1)) << (pos & 7)
+    return bytes(out)
+
+
+def unpack(data: bytes, n: int, width: int) -> tuple[int, ...]:
+    mask = (1 << width) - 1
+    return tuple(data[(k * width) >> 3] >> ((k * width) & 7) & mask for k in range(n))
 
 
 def epoch_size(max_id: int) -> int:
@@ -159,7 +183,7 @@ def check_capacity(max_bytes: int, count: int) -> None:
     if entries_per_fragment(max_bytes) < 1:
         raise ValueError(f"channel.max_packet_bytes={max_bytes} cannot hold one table entry "
                          f"(needs >= {_TAB_HEAD.size + _ENTRY.size + _CRC.size})")
-    for what, size in (("heartbeat", hb_size(count)), ("epoch roster", epoch_size(count))):
+    for what, size in (("heartbeat", hb_size(count, 1)), ("epoch roster", epoch_size(count))):
         if size > max_bytes:
             raise ValueError(f"a {what} for {count} vehicles needs {size} bytes > "
                              f"channel.max_packet_bytes={max_bytes}")
@@ -196,13 +220,19 @@ def encode_table(epoch: Epoch, origin: int, entries: Sequence[Entry], max_bytes:
 
 
 def encode_heartbeat(hb: Heartbeat) -> bytes:
-    flags = FLAG_COMMITTED if hb.committed else 0
+    if hb.age_bits not in AGE_BITS:
+        raise ValueError(f"age_bits must be one of {AGE_BITS}")
+    flags = (FLAG_COMMITTED if hb.committed else 0) | (AGE_BITS.index(hb.age_bits) << 1)
     body = _HB_HEAD.pack(_kind(HB), hb.epoch[0], hb.epoch[1], PHASE_CODE[hb.phase], flags,
                          hb.digest & 0xFFFFFFFF, hb.nroster)
-    for bm in (hb.have, hb.agree, hb.alive):
+    for bm in (hb.have, hb.agree):
         if len(bm) != hb.nroster:
             raise ValueError("heartbeat bitmaps must have one bit per roster member")
         body += bits(bm)
+    if hb.age_bits:
+        if len(hb.ages) != hb.nroster:
+            raise ValueError("heartbeat ages must have one value per roster member")
+        body += pack(hb.ages, hb.age_bits)
     return _seal(body)
 
 
@@ -259,11 +289,13 @@ def _dec_hb(body: bytes) -> Heartbeat:
     _, en, ec, phase, flags, digest, n = _HB_HEAD.unpack_from(body)
     nb = (n + 7) // 8
     rest = body[_HB_HEAD.size:]
-    if len(rest) != 3 * nb or phase >= len(PHASES):
+    width = AGE_BITS[(flags >> 1) & 3]
+    if len(rest) != 2 * nb + (n * width + 7) // 8 or phase >= len(PHASES) or flags >> 3:
         raise ValueError("bad heartbeat")
-    have, agree, alive = (unbits(rest[k * nb:(k + 1) * nb], n) for k in range(3))
+    have, agree = (unbits(rest[k * nb:(k + 1) * nb], n) for k in range(2))
+    ages = unpack(rest[2 * nb:], n, width) if width else ()
     return Heartbeat((en, ec), PHASES[phase], bool(flags & FLAG_COMMITTED), digest, n,
-                     have, agree, alive)
+                     have, agree, ages, width)
 
 
 def _dec_epoch(body: bytes) -> EpochAnnounce:

@@ -347,7 +347,7 @@ class Vehicle(Coordination):
             if hb.nroster != len(self.roster):
                 self.counters["rx_drop_roster"] += 1
                 return
-            self.members.report(src, self.now, self.roster, hb.alive)
+            self.members.report(src, self.now, self.roster, hb.ages, hb.age_bits)
             if self.sharing is not None:
                 if hb.have[self.sharing.index[self.vid]]:
                     self._holders.add(src)
@@ -389,11 +389,12 @@ class Vehicle(Coordination):
     def _heartbeat(self) -> bytes:
         sh, n = self.sharing, len(self.roster)
         none = (False,) * n
+        bits = ac.best_age_bits(n, self.sc.channel.max_packet_bytes)
         return ac.encode_heartbeat(ac.Heartbeat(
             epoch=self.epoch, phase=self.phase, committed=self.plan is not None,
             digest=(sh.digest or 0) if sh else 0, nroster=n,
             have=sh.have_bits() if sh else none, agree=sh.agree_bits() if sh else none,
-            alive=self.members.alive_bits(self.roster, self.now)))
+            ages=self.members.ages(self.roster, self.now, bits), age_bits=bits))
 
     # ================================================================ timers
     def _on_timer(self, name: str) -> None:

@@ -62,13 +62,24 @@ class EpochPlan:
         return {self.ord_of[j]: (x - sx, y - sy) for j, (x, y) in self.slot.items() if j != me}
 
 
+def _solve(algo: Algorithms, tables, members: Sequence[int]):
+    """Robust least squares; the plain solve if the robust one fails numerically (seen:
+    a singular IRLS factor on noise-free tables).  Deterministic, so every member agrees."""
+    try:
+        return algo.solve(tables, robust=True, members=members)
+    except algo.disconnected:
+        raise
+    except (RuntimeError, ArithmeticError, np.linalg.LinAlgError):
+        return algo.solve(tables, robust=False, members=members)
+
+
 def _component(algo: Algorithms, tables, roster: Sequence[int]):
     try:
-        return algo.solve(tables, robust=True, members=roster)
+        return _solve(algo, tables, roster)
     except algo.disconnected as e:
         comps = [sorted(set(c) & set(roster)) for c in e.components]
         best = max((c for c in comps if c), key=lambda c: (len(c), -c[0]))
-        return algo.solve(tables, robust=True, members=best)
+        return _solve(algo, tables, best)
 
 
 def make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epoch: Epoch,
