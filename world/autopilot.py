@@ -170,19 +170,22 @@ class Autopilots:
         self.push_t[:] = np.where(pushing & (self.mode == GO_MOVE), self.push_t + self.dt, 0.0)
         if not len(m):
             return
-        rem = self.remaining()[m].tolist()
-        speed = np.hypot(vel[m, 0], vel[m, 1]).tolist()
-        for k, r, sp in zip(m.tolist(), rem, speed, strict=True):
-            if abs(r) < ARRIVED_M and sp < SETTLED_MPS:
-                self._finish(k, HOLD, "done", pos)
-            elif self.push_t[k] >= PUSH_BLOCK_S - 1e-9:
-                self._finish(k, HOLD, "blocked", pos, "contact")
-            elif now - self.ref_t[k] >= self.blocked_after:
-                gained = self.travelled[k] - self.ref_travel[k]
-                if gained < MIN_PROGRESS_FRAC * self.vmax * self.blocked_after and \
-                        abs(r) > FINAL_APPROACH_M:
-                    self._finish(k, HOLD, "blocked", pos, "no-progress")
-                self.ref_t[k], self.ref_travel[k] = now, self.travelled[k]
+        rem = np.abs(self.remaining()[m])
+        done = (rem < ARRIVED_M) & (np.hypot(vel[m, 0], vel[m, 1]) < SETTLED_MPS)
+        contact = ~done & (self.push_t[m] >= PUSH_BLOCK_S - 1e-9)
+        window = ~done & ~contact & (now - self.ref_t[m] >= self.blocked_after)
+        stuck = window & (rem > FINAL_APPROACH_M) & (
+            self.travelled[m] - self.ref_travel[m] < MIN_PROGRESS_FRAC * self.vmax
+            * self.blocked_after)
+        if window.any():   # start the next no-progress window
+            w = m[window]
+            self.ref_t[w], self.ref_travel[w] = now, self.travelled[w]
+        for k in m[done].tolist():
+            self._finish(k, HOLD, "done", pos)
+        for k in m[contact].tolist():
+            self._finish(k, HOLD, "blocked", pos, "contact")
+        for k in m[stuck].tolist():
+            self._finish(k, HOLD, "blocked", pos, "no-progress")
 
     def remaining(self) -> np.ndarray:
         """True distance left to go (signed) as the firmware believes it: its dead-reckoned

@@ -94,6 +94,9 @@ class Physics:
         self._arb_fields = pb.ArbiterFields.BODY_A_ID | pb.ArbiterFields.BODY_B_ID | \
             pb.ArbiterFields.NORMAL | pb.ArbiterFields.IS_FIRST_CONTACT
         self._lay_arb = pb.get_arbiter_layout(self._arb_fields)
+        # layout strides are computed properties in pymunk.batch: read them once
+        self._get_stride = self._lay_get.float_stride
+        self._arb_strides = (self._lay_arb.int_stride, self._lay_arb.float_stride)
         self._static_id = self.space.static_body.id
         #: hull pair (a, b) -> max relative speed at first contact; b = 0 for a rock / wall
         self.contact_max: dict[tuple[int, int], float] = {}
@@ -150,7 +153,7 @@ class Physics:
         buf = self._buf
         buf.clear()
         pb.get_space_bodies(self.space, self._fields_get, buf)
-        f = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, self._lay_get.float_stride)
+        f = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, self._get_stride)
         raw = bytes(buf.int_buf())
         if raw != self._row_ids:
             # the batch also lists the static body; map rows to hull indices once
@@ -224,8 +227,8 @@ class Physics:
         if not len(ints):
             return
         lay = self._lay_arb
-        ints = ints.reshape(-1, lay.int_stride)
-        fl = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, lay.float_stride)
+        ints = ints.reshape(-1, self._arb_strides[0])
+        fl = np.frombuffer(buf.float_buf(), dtype=np.float64).reshape(-1, self._arb_strides[1])
         ia, ib = lay[pb.ArbiterFields.BODY_A_ID][0], lay[pb.ArbiterFields.BODY_B_ID][0]
         ifc = lay[pb.ArbiterFields.IS_FIRST_CONTACT][0]
         on = lay[pb.ArbiterFields.NORMAL][0]
