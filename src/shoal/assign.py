@@ -63,7 +63,7 @@ class Plan:
     origin: np.ndarray
     axis_deg: float
     legs: Mapping[VehicleId, tuple[float, float]]
-    crossings: int
+    crossings: int          # crossing leg pairs (shoal.geometry); -1 if not counted
     total: float
     longest: float
     method: str = "tolc"
@@ -105,22 +105,38 @@ def _validate(ids: Sequence[VehicleId], points: np.ndarray, method: str) -> np.n
 def bottleneck_assign(cost: np.ndarray) -> np.ndarray:
     """Minimise the largest ``cost`` of the assignment, then the sum among those.
 
-    Binary search over the sorted distinct costs; feasibility of a threshold = a perfect
-    matching in the bipartite graph of the admissible edges (Hopcroft-Karp, scipy)."""
+    Search over the sorted edge costs — exponential from the trivial lower bound (every row
+    and column needs an edge), then binary — with a perfect-matching feasibility test on the
+    admissible edges (Hopcroft-Karp, scipy); then the minimum-sum perfect matching on those
+    edges (LAPJV, the others forbidden)."""
     n = len(cost)
-    values = np.unique(cost)
-    floor = max(cost.min(axis=1).max(), cost.min(axis=0).max())   # every row/column needs an edge
-    lo, hi = int(np.searchsorted(values, floor)), len(values) - 1
+    flat = cost.ravel()
+    order = np.argsort(flat, kind="stable")
+    values = flat[order]
+    floor = max(cost.min(axis=1).max(), cost.min(axis=0).max())
+
+    def edges(k):                      # all edges no costlier than the k-th cheapest
+        m = int(np.searchsorted(values, values[k], side="right"))
+        idx = order[:m]
+        return csr_matrix((np.ones(m, dtype=bool), (idx // n, idx % n)), shape=(n, n))
+
+    def feasible(k):
+        return bool(np.all(maximum_bipartite_matching(edges(k), perm_type="column") >= 0))
+
+    lo = int(np.searchsorted(values, floor))
+    step, hi = n, lo
+    while not feasible(hi):
+        lo, hi = hi + 1, min(hi + step, len(values) - 1)
+        step *= 2
     while lo < hi:
         mid = (lo + hi) // 2
-        match = maximum_bipartite_matching(csr_matrix(cost <= values[mid]), perm_type="column")
-        if np.all(match >= 0):
+        if feasible(mid):
             hi = mid
         else:
             lo = mid + 1
-    limit = values[lo]
-    big = float(n) * float(cost.max()) + 1.0
-    rows, cols = linear_sum_assignment(np.where(cost <= limit, cost, big))
+    # minimum sum on the admissible edges: dense LAPJV with the rest forbidden is much faster
+    # here than scipy's sparse variant on these near-critical graphs
+    rows, cols = linear_sum_assignment(np.where(cost <= values[lo], cost, np.inf))
     perm = np.empty(n, dtype=np.int64)
     perm[rows] = cols
     return perm
@@ -155,8 +171,11 @@ def _heading_deg(v: np.ndarray) -> np.ndarray:
 
 
 def plan(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pattern,
-         method: str = "tolc") -> Plan:
-    """Place ``pattern`` on ``points`` (eq. 5) and assign slots by ``method`` (module doc)."""
+         method: str = "tolc", *, crossings: bool = True) -> Plan:
+    """Place ``pattern`` on ``points`` (eq. 5) and assign slots by ``method`` (module doc).
+
+    ``crossings=False`` skips the exact crossing count (``Plan.crossings`` is then -1): with
+    TOLC's long legs it costs more than the assignment itself at 10^5 vehicles."""
     p = _validate(ids, points, method)
     ids = tuple(VehicleId(int(v)) for v in ids)
     n = len(p)
@@ -189,7 +208,7 @@ def plan(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pattern,
         axis_deg=math.degrees(axis) % 360.0,
         legs=MappingProxyType({v: (float(a), float(b))
                                for v, a, b in zip(ids, d, eta, strict=True)}),
-        crossings=count_crossings(ppf, f[perm_sorted]),
+        crossings=count_crossings(ppf, f[perm_sorted]) if crossings else -1,
         total=float(d.sum()),
         longest=float(d.max()),
         method=method,
