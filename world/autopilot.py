@@ -132,9 +132,9 @@ class Autopilots:
         """Commanded ground velocity (N, 2) and yaw rate (N,) for this step; ``goal_h`` is
         :meth:`true_target` of this step."""
         err = (goal_h - angle + np.pi) % (2 * np.pi) - np.pi
-        w = np.clip(err / self.dt, -self.wmax, self.wmax) * _STEERS[self.mode]
+        w = np.minimum(np.maximum(err / self.dt, -self.wmax), self.wmax) * _STEERS[self.mode]
         # station keeping on the hold point (soft, within thrust) unless moving on a track
-        v = np.clip(0.5 * (self.hold_xy - pos), -0.1, 0.1)
+        v = np.minimum(np.maximum(0.5 * (self.hold_xy - pos), -0.1), 0.1)
         m = np.flatnonzero(self.mode == GO_MOVE)
         if len(m):
             rem = (self.goal[m] - self.travelled[m]) / np.maximum(self.scale[m], 1e-6)

@@ -188,7 +188,9 @@ class Cameras:
     def _eyes(self, ks: np.ndarray):
         th = self.ph.angle[ks]
         c, s = np.cos(th), np.sin(th)
-        eyes = self.ph.pos[ks] + self.ph.half[0] * np.stack([c, s], axis=1)
+        eyes = self.ph.pos[ks].copy()
+        eyes[:, 0] += self.ph.half[0] * c
+        eyes[:, 1] += self.ph.half[0] * s
         return th, c, s, eyes
 
     def visible(self, k: int):

@@ -103,6 +103,7 @@ class Physics:
         #: contacts that began during the last step: (a, b, relative speed)
         self.new_contacts: list[tuple[int, int, float]] = []
         self._rot = np.empty((self.n, 2, 2))
+        self._w3 = np.empty((3, self.n, 2))
         self.pos = np.zeros((self.n, 2))
         self.angle = np.zeros(self.n)
         self.vel = np.zeros((self.n, 2))
@@ -180,21 +181,25 @@ class Physics:
         c, s = np.cos(self.angle), np.sin(self.angle)
         rot = self._rot
         rot[:, 0, 0], rot[:, 0, 1], rot[:, 1, 0], rot[:, 1, 1] = c, s, -s, c   # world -> body
-        w = np.stack([self.vel - self.current, v_des - self.current, v_des - self.vel])
+        w = self._w3
+        np.subtract(self.vel, self.current, out=w[0])
+        np.subtract(v_des, self.current, out=w[1])
+        np.subtract(v_des, self.vel, out=w[2])
         u = np.einsum("nij,knj->kni", rot, w)
         lin, quad = self.drag_lin, self.drag_quad
         thrust = u[1] * (lin + quad * np.abs(u[1])) + (self.mass / TAU_V) * u[2]
         # saturation keeps the sway (holding the track across a current) before the surge
         tmax = self.thrust_max
-        sway = np.clip(thrust[:, 1], -tmax, tmax)
+        sway = np.minimum(np.maximum(thrust[:, 1], -tmax), tmax)
         room = np.sqrt(tmax * tmax - sway * sway)
-        body = np.stack([np.clip(thrust[:, 0], -room, room), sway], axis=1) \
-            - u[0] * (lin + quad * np.abs(u[0]))
-        return np.einsum("nji,nj->ni", rot, body)
+        thrust[:, 0] = np.minimum(np.maximum(thrust[:, 0], -room), room)
+        thrust[:, 1] = sway
+        thrust -= u[0] * (lin + quad * np.abs(u[0]))
+        return np.einsum("nji,nj->ni", rot, thrust)
 
     def step(self, v_des: np.ndarray, w_des: np.ndarray) -> None:
         """Advance one ``dt`` with commanded ground velocities (N, 2) and yaw rates (N,)."""
-        w = np.clip(w_des, -self.wmax, self.wmax)
+        w = np.minimum(np.maximum(w_des, -self.wmax), self.wmax)
         self.new_contacts = []
         self.touch = {}
         h = self.dt / self.substeps
