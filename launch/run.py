@@ -352,6 +352,12 @@ class Launch:
                     self.progress.message(f"warning: {child.name} exited "
                                           f"({describe_exit(child.exit_code)}) at "
                                           f"t={self.state.t:.1f} s")
+            agents = [c for c in self.sup.children if c.name.startswith("agent-")]
+            if agents and all(c.poll() is not None for c in agents):
+                self.failure = (f"every vehicle process exited (t={self.state.t:.1f} s): "
+                                f"{agents[0].name}: {agents[0].tail(2)}")
+                self.end_reason = "failure"
+                return
             if now - last_progress_wall > self.args.stall_timeout:
                 self.failure = (f"the world clock did not advance for "
                                 f"{self.args.stall_timeout:g} s (stuck at t={self.state.t:.1f})")
