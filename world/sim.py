@@ -53,6 +53,10 @@ class _LivePositions(Mapping):
         k = self._index[int(vid)]
         return float(self._pos[k, 0]), float(self._pos[k, 1])
 
+    def get(self, vid, default=None):
+        k = self._index.get(int(vid))
+        return default if k is None else (float(self._pos[k, 0]), float(self._pos[k, 1]))
+
     def __iter__(self) -> Iterator[VehicleId]:
         return (VehicleId(v) for v in self._index)
 
