@@ -91,12 +91,12 @@ class Pyramid:
         sx = self.d_e * math.sin(self.phi_e)
         cy = self.d_e * math.cos(self.phi_e)
         xy = np.column_stack([(2 * pos - (layer - 1)) * sx, -(layer - 1) * cy])
-        index = {(int(l_), int(k)): o for o, (l_, k) in enumerate(zip(layer, pos, strict=True))}
-        parent: list[int | None] = [None]
-        for l_, k in zip(layer[1:], pos[1:], strict=True):
-            # right-front parent (l-1, k), except the right end of a full layer: left-front (l-1, k-1)
-            parent.append(index[(int(l_) - 1, int(k) - 1 if k == l_ - 1 else int(k))])
-        cells = tuple((int(a), int(b)) for a, b in zip(layer, pos, strict=True))
+        # right-front parent (l-1, k), except the right end of a full layer: left-front
+        # (l-1, k-1); layer l-1 is always full, so its ord is (l-1)(l-2)/2 + position
+        k_parent = np.where(pos == layer - 1, pos - 1, pos)
+        ord_parent = (layer - 1) * (layer - 2) // 2 + k_parent
+        parent = [None, *ord_parent[1:].tolist()]
+        cells = tuple(zip(layer.tolist(), pos.tolist(), strict=True))
         return Slots(xy=xy, parent=tuple(parent), cell=cells)
 
 
