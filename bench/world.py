@@ -20,6 +20,7 @@ machine is shared.
 import argparse
 import cProfile
 import math
+import os
 import pstats
 import time
 
@@ -114,6 +115,8 @@ def main() -> int:
         prof.runcall(run, args.profile, args.sim_s, False, args.tx)
         pstats.Stats(prof).sort_stats("cumulative").print_stats(30)
         return 0
+    print(f"load average at start: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores "
+          f"(shared machine: compare quiet runs only)")
     print(f"{'N':>5} {'sim s':>7} {'wall s':>8} {'rtf':>8} {'rtf+enc':>8} {'target':>7} "
           f"{'frames':>7} {'detect':>7} {'msgs':>8}")
     for n in args.sizes:

@@ -260,3 +260,36 @@ def test_detection_probability_falls_linearly_beyond_falloff_start():
     seen_far = sum(any(d.id == 3 for d in f.neighbours) for f in fr) / len(fr)
     assert seen_near == 1.0
     assert abs(seen_far - expect) < 0.03 and expect < 0.8
+
+
+def test_a_frame_at_n200_queries_pymunk_only_for_nearby_hulls():
+    half = math.sqrt(20.0 * 200) / 2
+    s = scenario.loads(f"""
+name = "big"
+seed = 2
+[swarm]
+count = 200
+spawn = {{ area = [[{-half}, {-half}], [{half}, {half}]], min_separation = 1.5 }}
+""")
+    w = World(s, "r")
+    space = w.physics.space
+    calls = []
+
+    class Counting:
+        def __getattr__(self, name):
+            return getattr(space, name)
+
+        def segment_query_first(self, *a):
+            calls.append(a)
+            return space.segment_query_first(*a)
+
+    w.physics.space = Counting()
+    ks = list(range(200))
+    frames_ = w.cameras.take_many(ks, [0] * 200, 0.0, [0.0] * 200)
+    pos = w.physics.pos
+    d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=2)
+    near = int(((d <= s.camera.range_m + 1.0) & (d > 0)).sum())
+    rays = sum(len(f.obstacles) for f in frames_)   # no rocks: only walls could be hit
+    assert rays == 0
+    assert 0 < len(calls) <= near / 2        # far fewer than the ~N^2 = 40000 pairs
+    assert sum(len(f.neighbours) for f in frames_ if f.ok) > 100
