@@ -36,10 +36,13 @@ from .channel import AcousticChannel
 from .physics import Physics
 from .sensors import Compass, Odometry
 
-#: fault kinds the world applies; the others (kill, restart, pause, world-restart) are the
-#: launcher's and are ignored here (counted as ``drops["fault"]["not_world"]``)
+#: fault kinds the world applies; kill, restart, pause, world-restart are the launcher's and
+#: are ignored here (counted as ``drops["fault"]["not_world"]``)
 WORLD_FAULTS = ("partition", "loss", "delay", "duplicate", "reorder", "blackout", "misread",
                 "compass-bias")
+#: channel faults the world does not implement yet: rejected (drops["fault"]["invalid"],
+#: Event "fault-rejected"); "swizzle" needs per-link cuts in the channel (docs/world.md)
+UNSUPPORTED_FAULTS = ("swizzle",)
 _EPS = 1e-9
 
 
@@ -91,7 +94,8 @@ class World:
         self._lag_max = 0.0
         self._lag_sum = 0.0
         self._scheduled = sorted(
-            (f for f in s.faults if f.kind in WORLD_FAULTS and schedule_faults),
+            (f for f in s.faults
+             if f.kind in WORLD_FAULTS + UNSUPPORTED_FAULTS and schedule_faults),
             key=lambda f: f.at_s)
         self._misread_until: dict[int, float] = {}
         self._events: list[wire.Event] = []
@@ -160,6 +164,8 @@ class World:
                                            detail={"error": str(e)[:400]}))
 
     def _apply(self, f: Fault) -> None:
+        if f.kind in UNSUPPORTED_FAULTS:
+            raise ValueError(f"fault '{f.kind}' is not implemented by the world yet")
         if f.kind not in WORLD_FAULTS:
             self._drop("fault", "not_world")
             return

@@ -195,10 +195,11 @@ def test_faults_scheduled_and_injected_and_bad_ones_counted():
     w.apply_fault({"kind": "blackout", "vehicle": 40, "duration_s": 1.0})
     w.apply_fault({"kind": "nonsense"})
     w.apply_fault("not a dict")
-    assert w.drops["fault"] == {"not_world": 1, "invalid": 3}
+    w.apply_fault({"kind": "swizzle", "duration_s": 5.0})   # not implemented: refused
+    assert w.drops["fault"] == {"not_world": 1, "invalid": 4}
     out = w.step()
     assert [m.kind for k, m in out if k == keys.world("r", "event")] == \
-        ["fault", "fault-rejected", "fault-rejected", "fault-rejected"]
+        ["fault"] + ["fault-rejected"] * 4
     assert w.report()["faults"][-1] == {"t": pytest.approx(2.5), "kind": "compass-bias",
                                         "vehicle": 1, "one_way": False, "value": 30.0}
 
