@@ -94,6 +94,7 @@ class Vehicle(Coordination):
         self._tab_seen: dict[int, float] = {}  # last fragment of an origin heard or sent
         self._tab_heard: dict[int, float] = {}  # last fragment of an origin heard
         self._holders: set[int] = set()  # members whose heartbeat shows they hold my table
+        self._last_ages = -1e18  # when a heartbeat last carried the age buckets
         self._retx = SHARE_RETX
         self._last: dict[str, float] = {}
         self._joiners: set[int] = set()
@@ -387,9 +388,14 @@ class Vehicle(Coordination):
             self._timer("repair", min(d for d, _ in self._repairs.values()))
 
     def _heartbeat(self) -> bytes:
+        """The heartbeat to send; it carries the age buckets once per ``heartbeat_s`` (the
+        extra heartbeats of the sharing phase are acknowledgements and do without)."""
         sh, n = self.sharing, len(self.roster)
         none = (False,) * n
-        bits = ac.best_age_bits(n, self.sc.channel.max_packet_bytes)
+        bits = 0
+        if self.now - self._last_ages >= 0.9 * min(SHARE_HB_S, self.sc.strategy.heartbeat_s):
+            bits = ac.best_age_bits(n, self.sc.channel.max_packet_bytes)
+            self._last_ages = self.now
         return ac.encode_heartbeat(ac.Heartbeat(
             epoch=self.epoch, phase=self.phase, committed=self.plan is not None,
             digest=(sh.digest or 0) if sh else 0, nroster=n,
