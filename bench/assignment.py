@@ -5,7 +5,8 @@
 
 Starts: uniform random in a square of side ``d_e * sqrt(N)`` (one vehicle per d_e^2, about
 the pyramid's own density), stream ``shoal.rng.stream(seed, "bench-assignment", N)``.
-Time = ``shoal.assign.plan(..., crossings=False)``: pose (eq. 5), slots and the assignment,
+Time (wall, and CPU time of this process — the honest figure on a shared machine) =
+``shoal.assign.plan(..., crossings=False)``: pose (eq. 5), slots and the assignment,
 without the exact crossing count, which is timed separately (``count_s``).  ``total/opt`` is
 the total over ``hungarian``'s (the minimum), ``long/bn`` the longest leg over
 ``bottleneck``'s (the minimum longest leg); both are blank where the exact methods are not
@@ -37,12 +38,14 @@ def starts(n: int, seed: int, d_e: float) -> np.ndarray:
 
 
 def timed(repeat: int, fn, *args, **kw):
-    best, out = math.inf, None
+    """(best wall time, best CPU time of this process, result) over ``repeat`` calls."""
+    best, cpu, out = math.inf, math.inf, None
     for _ in range(repeat):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         out = fn(*args, **kw)
         best = min(best, time.perf_counter() - t)
-    return best, out
+        cpu = min(cpu, time.process_time() - c)
+    return best, cpu, out
 
 
 def skipped(m: str, n: int, exact_max: int, uncross_max: int) -> str:
@@ -64,14 +67,14 @@ def run_size(n: int, seeds: int, pattern, d_e: float, exact_max: int, count_max:
             if skipped(m, n, exact_max, uncross_max):
                 continue
             repeat = 5 if n <= 1000 else 1
-            t, p = timed(repeat, plan, ids, pts, pattern, m, crossings=False)
+            t, cpu, p = timed(repeat, plan, ids, pts, pattern, m, crossings=False)
             goals = np.array([p.slot_of(v) for v in ids])
             if n <= count_max or m != "tolc":
-                tc, cross = timed(1, count_crossings, pts, goals)
+                tc, _, cross = timed(1, count_crossings, pts, goals)
             else:
                 tc, cross = math.nan, -1
             plans[m] = p
-            rows[m].append({"t": t, "tc": tc, "cross": cross, "total": p.total,
+            rows[m].append({"t": t, "cpu": cpu, "tc": tc, "cross": cross, "total": p.total,
                             "longest": p.longest})
         for m, p in plans.items():
             r = rows[m][-1]
@@ -86,7 +89,7 @@ def fmt(v, spec):
 
 
 def main_table(sizes, pattern, d_e, exact_max, count_max, uncross_max):
-    print(f"{'N':>7} {'method':<13} {'seeds':>5} {'time_s':>9} {'total/opt':>9} "
+    print(f"{'N':>7} {'method':<13} {'seeds':>5} {'time_s':>9} {'cpu_s':>9} {'total/opt':>9} "
           f"{'long/bn':>8} {'crossings':>10} {'count_s':>8}")
     for n in sizes:
         seeds = 5 if n <= 100 else 3 if n <= 1000 else 1
@@ -101,19 +104,21 @@ def main_table(sizes, pattern, d_e, exact_max, count_max, uncross_max):
                 return statistics.fmean(x[key] for x in r)
 
             cross = statistics.fmean(x["cross"] for x in r) if r[0]["cross"] >= 0 else math.nan
-            print(f"{n:>7} {m:<13} {len(r):>5} {mean('t'):>9.4f} {fmt(mean('ratio'), '9.4f'):>9} "
+            print(f"{n:>7} {m:<13} {len(r):>5} {mean('t'):>9.4f} {mean('cpu'):>9.4f} "
+                  f"{fmt(mean('ratio'), '9.4f'):>9} "
                   f"{fmt(mean('lratio'), '8.3f'):>8} {fmt(cross, '10.1f'):>10} "
                   f"{fmt(mean('tc'), '8.3f'):>8}", flush=True)
 
 
 def exact_table(sizes, pattern, d_e):
-    print(f"\n{'N':>7} {'method':<11} {'time_s':>8} {'matrix_MB':>9}   (exact methods: n x n)")
+    print(f"\n{'N':>7} {'method':<11} {'time_s':>8} {'cpu_s':>8} {'matrix_MB':>9}"
+          "   (exact methods: n x n)")
     for n in sizes:
         pts = starts(n, 0, d_e)
         ids = list(range(1, n + 1))
         for m in EXACT:
-            t, _ = timed(1, plan, ids, pts, pattern, m, crossings=False)
-            print(f"{n:>7} {m:<11} {t:>8.2f} {n * n * 8 / 1e6:>9.0f}", flush=True)
+            t, cpu, _ = timed(1, plan, ids, pts, pattern, m, crossings=False)
+            print(f"{n:>7} {m:<11} {t:>8.2f} {cpu:>8.2f} {n * n * 8 / 1e6:>9.0f}", flush=True)
 
 
 def spawn_table(seeds: int):

@@ -53,8 +53,30 @@ def pair_gain(a0, a1, b0, b1):
 
 
 def legs_cross(a0, a1, b0, b1, eps: float) -> np.ndarray:
-    """Vectorised predicate: do legs ``a0->a1`` and ``b0->b1`` (rows) cross (module doc)?"""
+    """Vectorised predicate: do legs ``a0->a1`` and ``b0->b1`` (rows) cross (module doc)?
+
+    Fast path: pairs whose four endpoints all lie farther than ``eps`` from the other leg's
+    line cross exactly when each leg separates the other's endpoints; only the few pairs
+    with an endpoint near a line (touching, collinear, shared endpoints) take the full test."""
     a0, a1, b0, b1 = (np.asarray(v, dtype=float).reshape(-1, 2) for v in (a0, a1, b0, b1))
+    ax, ay = a1[:, 0] - a0[:, 0], a1[:, 1] - a0[:, 1]
+    bx, by = b1[:, 0] - b0[:, 0], b1[:, 1] - b0[:, 1]
+    dx, dy = b0[:, 0] - a0[:, 0], b0[:, 1] - a0[:, 1]
+    o1 = _cross(ax, ay, dx, dy)
+    o2 = _cross(ax, ay, b1[:, 0] - a0[:, 0], b1[:, 1] - a0[:, 1])
+    o3 = _cross(bx, by, -dx, -dy)
+    o4 = _cross(bx, by, a1[:, 0] - b0[:, 0], a1[:, 1] - b0[:, 1])
+    ta, tb = eps * np.hypot(ax, ay), eps * np.hypot(bx, by)
+    near = ((np.abs(o1) <= ta) | (np.abs(o2) <= ta) | (np.abs(o3) <= tb) | (np.abs(o4) <= tb))
+    out = ~near & ((o1 < 0) != (o2 < 0)) & ((o3 < 0) != (o4 < 0))
+    k = np.flatnonzero(near)
+    if len(k):
+        out[k] = _legs_cross_full(a0[k], a1[k], b0[k], b1[k], eps)
+    return out
+
+
+def _legs_cross_full(a0, a1, b0, b1, eps: float) -> np.ndarray:
+    """The predicate with tolerant signs, touching and collinear cases (module doc)."""
     ax, ay = a1[:, 0] - a0[:, 0], a1[:, 1] - a0[:, 1]
     bx, by = b1[:, 0] - b0[:, 0], b1[:, 1] - b0[:, 1]
     la, lb = np.hypot(ax, ay), np.hypot(bx, by)
