@@ -211,6 +211,8 @@ def test_hungarian_and_capt_equal_the_brute_force_optimum(seed, n, kind):
         best = legs.sum(axis=1).min()
         got = sum(p.legs[v][0] ** power for v in ids)
         assert got <= best * (1 + 1e-9) + 1e-9
+        if method == "hungarian":       # a crossing pair could be swapped shorter
+            assert p.crossings == 0 == oracle_count(pts, np.array([p.slot_of(v) for v in ids]))
 
 
 @settings(FAST, max_examples=120)
