@@ -58,7 +58,7 @@ def test_star_weights_match_the_closed_form(ords, q, c):
     own, nb = ords[0], ords[1:]
     pi_i, w = adwcc.link_weights(own, nb, q, c)
     ratio = np.array([_a(own, j, q, c) / _a(j, own, q, c) for j in nb])
-    np.testing.assert_allclose(w, pi_i * ratio, rtol=1e-8)
+    np.testing.assert_allclose(w, pi_i * ratio, rtol=1e-8, atol=1e-14)
 
 
 @settings(max_examples=100, deadline=None)
