@@ -452,14 +452,14 @@ def finish(launch: Launch, wall0: float, converged: bool) -> dict | None:
             launch.progress.message(f"warning: cannot read {world_json}: {e}")
     t0 = launch.t_started_wall or time.monotonic()
     run_wall = (launch.t_stopped_wall or time.monotonic()) - t0
-    summary = sm.build(launch.s, launch.state, world_report=world_report,
-                       processes=launch.sup.records(), wall_s=time.monotonic() - wall0,
-                       run_wall_s=run_wall, converged=converged, end_reason=launch.end_reason,
-                       extra={"run": launch.run, "failure": launch.failure,
-                              "cpu_s": cpu_seconds(),
-                              "recorder": {"messages": launch.recorder.count,
-                                           "raw": launch.recorder.raw_count}
-                              if launch.recorder else None})
+    summary = sm.assemble(launch.s, launch.state, world_report=world_report,
+                          processes=launch.sup.records(), wall_s=time.monotonic() - wall0,
+                          run_wall_s=run_wall, converged=converged,
+                          end_reason=launch.end_reason, run=launch.run,
+                          failure=launch.failure, cpu_s=cpu_seconds(),
+                          recorder={"messages": launch.recorder.count,
+                                    "raw": launch.recorder.raw_count}
+                          if launch.recorder else None)
     sm.write(launch.out / "summary.json", summary)
     report.render_trajectories(summary, launch.state, launch.out / "trajectories.png")
     if launch.args.video:

@@ -33,6 +33,11 @@ from shoal.ids import VehicleId, vehicle_ids
 from .state import RunState
 
 SUMMARY_VERSION = 1
+#: keys (dotted for nested ones) whose values depend on the wall clock or the machine, not
+#: on the scenario and seed: everything else of an in-process run is reproducible bit for
+#: bit (docs/scaling.md); :func:`without_wall_clock` drops them
+WALL_CLOCK_KEYS = ("wall_s", "rtf_achieved", "reaction_lag_ms", "processes", "cpu_s",
+                   "world.wall_s", "world.rtf_achieved")
 
 
 def _pose_list(p) -> list[float]:
@@ -254,6 +259,39 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
                         if k in world_report}
     if extra:
         out.update(extra)
+    return out
+
+
+def assemble(s: sc.Scenario, state: RunState, *, world_report: dict | None,
+             processes: list[dict], wall_s: float, run_wall_s: float, converged: bool,
+             end_reason: str, run: str, failure: str | None, cpu_s: dict | None,
+             recorder: dict | None, reaction_lag_ms: dict | None = None,
+             mode: str = "processes") -> dict:
+    """The summary.json of one run, multi-process (``shoal run``) or in-process
+    (``--inproc``): both paths go through here, so both have the same keys.
+
+    ``reaction_lag_ms`` replaces the Status-based lag percentiles (the in-process runner
+    measures its handle calls instead); ``mode`` is "processes" or "inproc".
+    """
+    out = build(s, state, world_report=world_report, processes=processes, wall_s=wall_s,
+                run_wall_s=run_wall_s, converged=converged, end_reason=end_reason,
+                extra={"run": run, "failure": failure, "cpu_s": cpu_s, "recorder": recorder,
+                       "mode": mode})
+    if reaction_lag_ms is not None:
+        out["reaction_lag_ms"] = reaction_lag_ms
+    return out
+
+
+def without_wall_clock(summary: dict) -> dict:
+    """A copy of ``summary`` without :data:`WALL_CLOCK_KEYS` (what must be reproducible)."""
+    out = json.loads(json.dumps(summary, default=_default))
+    for key in WALL_CLOCK_KEYS:
+        *path, last = key.split(".")
+        node = out
+        for p in path:
+            node = node.get(p) if isinstance(node, dict) else None
+        if isinstance(node, dict):
+            node.pop(last, None)
     return out
 
 
