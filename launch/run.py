@@ -64,6 +64,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="fail if the world clock does not advance for this long (default 30)")
     p.add_argument("--progress", choices=["auto", "always", "never"], default="auto",
                    help="redraw a progress line (default: only on a terminal)")
+    p.add_argument("--inproc", action="store_true",
+                   help="run world and vehicles in this one process with a virtual clock "
+                        "(deterministic, no zenoh, as fast as it can; docs/scaling.md)")
+    p.add_argument("--no-record", action="store_true",
+                   help="with --inproc: do not write run.mcap (large swarms)")
 
 
 # ------------------------------------------------------------------------ the plan
@@ -544,6 +549,15 @@ def main(args) -> int:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_INPUT
     out = Path(args.out) if args.out else Path("runs") / run_name(s)
+    if args.inproc:
+        if args.dry_run:
+            print(f"scenario {s.name} (seed {s.seed}, {s.swarm.count} vehicles, max_sim_s "
+                  f"{s.run.max_sim_s:g}), run '{run_name(s)}', out {out}: in-process, world "
+                  f"and {s.swarm.count} vehicles in this process, virtual clock, no zenoh")
+            return EXIT_OK
+        from . import inproc
+
+        return inproc.execute(args, s, out, run_name(s))
     if args.dry_run:
         port = args.port or free_port()
         creds = None if args.no_acl else {}
