@@ -149,13 +149,15 @@ class Status(_Msg, tag="status"):
     ``slot`` and ``axis_deg`` are in the plan's common frame (origin at the lowest member
     id's position when the tables were taken, compass-aligned axes); ``members`` the
     vehicles of the plan of ``epoch``; ``phase`` one of scan, share, plan, transit, adwcc,
-    arrived, lost (and rejoin, consensus).
+    arrived, lost (and rejoin, consensus).  ``coord`` is the epoch's coordinator (an epoch
+    is the pair (``epoch``, ``coord``): two sides of a partition may both open number n).
     """
 
     src: Vid
     t: Time
     phase: Name
     epoch: Seq = 0
+    coord: Vid = 0
     digest: Name = ""
     ord: int | None = None
     slot: tuple[Coord, Coord] | None = None
