@@ -177,6 +177,7 @@ class Vehicle(Coordination):
         mine = plan is not None and self.vid in plan.ord_of
         return wire.Status(
             src=self.vid, t=self.now, phase=self.phase, epoch=self.epoch[0],
+            coord=self.epoch[1],
             digest=f"{digest:08x}" if digest else "",
             ord=plan.ord_of[self.vid] if mine else None,
             slot=tuple(plan.slot[self.vid]) if mine else None,
