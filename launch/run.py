@@ -31,7 +31,7 @@ from types import SimpleNamespace
 from shoal import keys, wire, zconf
 from shoal import scenario as sc
 
-from . import scenarios
+from . import faults, scenarios
 from .progress import Progress, format_line
 from .state import RunState
 from .supervisor import ProcSpec, Supervisor, SupervisorError, describe_exit
@@ -64,6 +64,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="fail if the world clock does not advance for this long (default 30)")
     p.add_argument("--progress", choices=["auto", "always", "never"], default="auto",
                    help="redraw a progress line (default: only on a terminal)")
+    p.add_argument("--fault", action="append", default=[], metavar="KIND:ARGS@TIME",
+                   help="inject a fault (repeatable), e.g. kill:3@60, pause:2:30@40, "
+                        "partition:1,2|3,4:60@50, loss:0.6:30@40 (docs/reliability.md)")
+    p.add_argument("--liveness-budget", type=float, default=None, metavar="S",
+                   help="sim seconds the formation may take to complete after the last "
+                        "fault healed (summary.json liveness; default docs/reliability.md)")
     p.add_argument("--inproc", action="store_true",
                    help="run world and vehicles in this one process with a virtual clock "
                         "(deterministic, no zenoh, as fast as it can; docs/scaling.md)")
@@ -131,6 +137,9 @@ def format_plan(s: sc.Scenario, specs: list[ProcSpec], out: Path, run: str, port
         lines.append(f"{spec.name}: {' '.join(redact(spec.argv))}")
     lines.append(f"recorder (in the launcher, user launcher): subscribe {keys.everything(run)} "
                  f"-> {out / 'run.mcap'}")
+    for f in sorted(s.faults, key=lambda f: f.at_s):
+        who = "launcher" if f.kind in faults.PROCESS_KINDS else "world"
+        lines.append(f"fault ({who}): {faults.describe(f)}")
     return "\n".join(lines)
 
 
@@ -209,6 +218,9 @@ class Launch:
         self.end_reason = ""
         self.t_started_wall: float | None = None
         self.t_stopped_wall: float | None = None
+        self.injector = faults.Injector(self)
+        #: sim time the formation was first seen complete after the last fault healed
+        self.t_complete: float | None = None
 
     # ------------------------------------------------------------- zenoh plumbing
     def open_session(self, creds) -> None:
@@ -235,6 +247,14 @@ class Launch:
 
     def ctl(self, cmd: str) -> None:
         self.session.put(keys.ctl(self.run), wire.encode(wire.Ctl(cmd=cmd)),
+                         congestion_control=self._block)
+
+    def publish_fault_event(self, rec: dict) -> None:
+        """A process fault the launcher applied, on ``world/event`` (recorded like the
+        world's own fault events, at the sim time the launcher observed)."""
+        detail = {k: v for k, v in rec.items() if k != "t"}
+        ev = wire.Event(t=max(0.0, float(rec["t"])), kind="fault", detail=detail)
+        self.session.put(keys.world(self.run, "event"), wire.encode(ev),
                          congestion_control=self._block)
 
     def drain(self, limit: int = 5000) -> int:
@@ -320,7 +340,7 @@ class Launch:
         self.ctl("start")
         self.t_started_wall = last_progress_wall = time.monotonic()
         last_start_sent, last_t = self.t_started_wall, -1.0
-        reported_dead: set[str] = set()
+        reported_dead: set[int] = set()
         while True:
             n = self.drain()
             now = time.monotonic()
@@ -329,7 +349,9 @@ class Launch:
             elif self.state.steps == 0 and now - last_start_sent > 1.0:
                 self.ctl("start")  # the world may have missed it; start is idempotent
                 last_start_sent = now
-            if self.state.complete():
+            self.injector.tick(self.state.t)
+            if self.state.complete() and self.injector.settled(self.state):
+                self.t_complete = self.state.t
                 self.end_reason = "formation complete"
                 return
             if self.state.t >= self.s.run.max_sim_s:
@@ -352,13 +374,15 @@ class Launch:
                     return
             for child in self.sup.children:
                 if child.name.startswith("agent-") and child.poll() is not None \
-                        and child.name not in reported_dead:
-                    reported_dead.add(child.name)
-                    self.progress.message(f"warning: {child.name} exited "
-                                          f"({describe_exit(child.exit_code)}) at "
-                                          f"t={self.state.t:.1f} s")
-            agents = [c for c in self.sup.children if c.name.startswith("agent-")]
-            if agents and all(c.poll() is not None for c in agents):
+                        and child.pid not in reported_dead:
+                    reported_dead.add(child.pid)
+                    if not child.expected:
+                        self.progress.message(f"warning: {child.name} exited "
+                                              f"({describe_exit(child.exit_code)}) at "
+                                              f"t={self.state.t:.1f} s")
+            agents = [c for c in self.sup.current() if c.name.startswith("agent-")]
+            if agents and all(c.poll() is not None for c in agents) \
+                    and not self.injector.restart_pending():
                 self.failure = (f"every vehicle process exited (t={self.state.t:.1f} s): "
                                 f"{agents[0].name}: {agents[0].tail(2)}")
                 self.end_reason = "failure"
@@ -398,6 +422,7 @@ class Launch:
                 self.ctl("stop")
             except Exception as e:  # the router may be gone already
                 self.progress.message(f"warning: could not send stop: {e}")
+        self.injector.resume_all()
         agents = [c for c in self.sup.children if c.name.startswith("agent-")]
         self.sup.stop(agents, timeout=10.0)
         self._drain_for(0.3)
@@ -439,8 +464,9 @@ def cpu_seconds() -> dict:
 
 
 def _check_exits(records: list[dict]) -> list[str]:
+    """Non-zero exits, except the deaths a fault caused on purpose (``expected``)."""
     return [f"{r['name']} (pid {r['pid']}): {describe_exit(r['exit_code'])}"
-            for r in records if r["exit_code"] != 0]
+            for r in records if r["exit_code"] != 0 and not r.get("expected")]
 
 
 def finish(launch: Launch, wall0: float, converged: bool) -> dict | None:
@@ -465,6 +491,11 @@ def finish(launch: Launch, wall0: float, converged: bool) -> dict | None:
                           recorder={"messages": launch.recorder.count,
                                     "raw": launch.recorder.raw_count}
                           if launch.recorder else None)
+    from . import safety
+
+    summary.update(safety.evaluate(launch.s, launch.out / "run.mcap", world_report,
+                                   t_complete=launch.t_complete,
+                                   budget_s=getattr(launch.args, "liveness_budget", None)))
     sm.write(launch.out / "summary.json", summary)
     report.render_trajectories(summary, launch.state, launch.out / "trajectories.png")
     if launch.args.video:
@@ -544,8 +575,9 @@ def main(args) -> int:
 
     try:
         s, _source = scenarios.load(args.scenario, args.set, args.seed, args.rtf)
+        s = faults.with_cli_faults(s, getattr(args, "fault", None) or [])
         scenarios.check_spawn(s)
-    except (sc.ScenarioError, SpawnError) as e:
+    except (sc.ScenarioError, SpawnError, faults.FaultSpecError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_INPUT
     out = Path(args.out) if args.out else Path("runs") / run_name(s)

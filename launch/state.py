@@ -31,6 +31,10 @@ class VehicleLog:
     arrived_t: dict[int, float] = field(default_factory=dict)  # epoch -> first arrival t
     lags: list[float] = field(default_factory=list)
     hampered_ever: bool = False
+    #: False from the moment its liveliness token vanished until its next Status: the
+    #: latest Status then belongs to a dead incarnation (a restarted process must report
+    #: before the formation can count as complete)
+    fresh: bool = True
 
 
 class RunState:
@@ -95,6 +99,7 @@ class RunState:
             log.lags.append(msg.lag_ms)
         log.hampered_ever |= msg.hampered
         log.latest = msg
+        log.fresh = True
 
     def liveliness(self, key: str, put: bool) -> None:
         """A liveliness token ``shoal/<run>/alive/<who>`` appeared (put) or vanished."""
@@ -103,6 +108,9 @@ class RunState:
             return
         who = str(key)[len(base):]
         (self.alive.add if put else self.alive.discard)(who)
+        if not put and who.startswith("agent/") and who[6:].isdigit() \
+                and int(who[6:]) in self.vehicles:
+            self.vehicles[int(who[6:])].fresh = False
 
     # ------------------------------------------------------------------ queries
     def live_agents(self) -> set[int]:
@@ -123,7 +131,9 @@ class RunState:
         live = self.live_agents()
         if not live:
             return False
-        latest = [self.vehicles[v].latest if v in self.vehicles else None for v in live]
+        if any(v not in self.vehicles or not self.vehicles[v].fresh for v in live):
+            return False
+        latest = [self.vehicles[v].latest for v in live]
         if any(s is None or s.phase != ARRIVED for s in latest):
             return False
         epochs = {s.epoch for s in latest}

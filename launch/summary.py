@@ -164,6 +164,15 @@ def _phase_stats(durations: dict[int, dict[str, float]]) -> dict:
     return out
 
 
+def applied_faults(state: RunState) -> list[dict]:
+    """Every fault applied (or refused) with its sim time, from ``world/event``: the
+    world's channel / camera / compass faults and the launcher's process faults
+    (``source: launcher``); ``event`` is ``fault`` or ``fault-rejected``.  Other events
+    (``vanished`` processes) are listed with their own ``event`` name."""
+    return sorted(({"t": e.t, **e.detail, "event": e.kind} for e in state.events
+                   if e.kind not in ("start", "stop")), key=lambda f: f["t"])
+
+
 def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, processes: list[dict],
           wall_s: float, run_wall_s: float, converged: bool, end_reason: str,
           extra: dict | None = None) -> dict:
@@ -247,9 +256,8 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
         "rtf_achieved": (t_end / run_wall_s) if run_wall_s > 0 else None,
         "reaction_lag_ms": _percentiles(state.lags()),
         "processes": processes,
-        "faults": [msgspec.to_builtins(f) for f in s.faults]
-        + [{"t": e.t, "kind": e.kind, **e.detail} for e in state.events
-           if e.kind not in ("start", "stop")],
+        "faults": applied_faults(state),
+        "faults_planned": [msgspec.to_builtins(f) for f in s.faults],
         "wall_s": wall_s,
         "messages": dict(state.by_kind),
     }

@@ -44,6 +44,11 @@ class Child:
     ended_wall: float | None = None
     signalled: list[str] = field(default_factory=list)
     secrets: tuple[str, ...] = ()
+    #: 0 for the first process of this name, 1.. for restarts (fault injection)
+    incarnation: int = 0
+    #: why this child's death is expected (a fault killed it), None if it is not
+    expected: str | None = None
+    paused: bool = False
 
     @property
     def name(self) -> str:
@@ -77,6 +82,10 @@ class Child:
                "signals_sent": list(self.signalled)}
         if code is not None and code < 0:
             out["killed_by"] = signal.Signals(-code).name
+        if self.incarnation:
+            out["incarnation"] = self.incarnation
+        if self.expected:
+            out["expected"] = self.expected
         return out
 
 
@@ -98,20 +107,58 @@ class Supervisor:
         self.secrets = tuple(x for x in secrets if x)
         self.children: list[Child] = []
 
-    def start(self, spec: ProcSpec) -> Child:
+    def start(self, spec: ProcSpec, incarnation: int = 0) -> Child:
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        out_path = self.log_dir / f"{spec.name}.out"
-        err_path = self.log_dir / f"{spec.name}.err"
+        stem = spec.name if not incarnation else f"{spec.name}.{incarnation}"
+        out_path = self.log_dir / f"{stem}.out"
+        err_path = self.log_dir / f"{stem}.err"
         with open(out_path, "wb") as out, open(err_path, "wb") as err:
             popen = subprocess.Popen(
                 list(spec.argv), stdin=subprocess.DEVNULL, stdout=out, stderr=err,
                 start_new_session=True, env=self.env, close_fds=True)
-        child = Child(spec, popen, out_path, err_path, time.monotonic(), secrets=self.secrets)
+        child = Child(spec, popen, out_path, err_path, time.monotonic(), secrets=self.secrets,
+                      incarnation=incarnation)
         self.children.append(child)
         return child
 
     def get(self, name: str) -> Child | None:
-        return next((c for c in self.children if c.name == name), None)
+        """The latest process of that name (a restarted one replaces the dead one)."""
+        return next((c for c in reversed(self.children) if c.name == name), None)
+
+    def current(self) -> list[Child]:
+        """The latest process of every name, in start order of the names."""
+        latest = {c.name: c for c in self.children}
+        return [c for c in self.children if latest[c.name] is c]
+
+    # ------------------------------------------------------------------ fault injection
+    def kill(self, child: Child, expected: str) -> None:
+        """SIGKILL the child's process group now and reap it; its death is ``expected``."""
+        child.expected = expected
+        self._signal_group(child, signal.SIGKILL)
+        try:
+            child.popen.wait(5.0)
+        except subprocess.TimeoutExpired:
+            pass
+        child.poll()
+        child.paused = False
+
+    def restart(self, name: str) -> Child:
+        """Start the same command line again (same credentials) as a new incarnation."""
+        old = self.get(name)
+        if old is None:
+            raise SupervisorError(f"no process named {name} to restart")
+        if old.poll() is None:
+            raise SupervisorError(f"{name} is still running")
+        return self.start(old.spec, incarnation=old.incarnation + 1)
+
+    def pause(self, child: Child) -> None:
+        """SIGSTOP the child's group (a frozen process: its sockets stay open)."""
+        self._signal_group(child, signal.SIGSTOP)
+        child.paused = True
+
+    def resume(self, child: Child) -> None:
+        self._signal_group(child, signal.SIGCONT)
+        child.paused = False
 
     def poll_exited(self) -> list[Child]:
         """Children that have exited (each reported once per call while exited)."""
@@ -156,6 +203,8 @@ class Supervisor:
         for c in group:
             if c.poll() is None:
                 self._signal_group(c, signal.SIGTERM)
+                if c.paused:  # a stopped process handles SIGTERM only once continued
+                    self.resume(c)
         deadline = time.monotonic() + timeout
         for c in group:
             try:
