@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import shoal.geometry as geometry
-from shoal.assign import METHODS, plan
+from shoal.assign import METHODS, longest_leg_floor, plan
 from shoal.geometry import count_crossings
 from shoal.pattern import make_pattern
 from shoal.tolc import pattern_pose
@@ -344,3 +344,17 @@ def test_uncross_clears_a_few_hundred_vehicles(seed):
 def test_bad_input_raises_a_named_error(ids, pts, method, word):
     with pytest.raises(ValueError, match=word):
         plan(ids, np.array(pts, dtype=float), PATTERN, method)
+
+
+@settings(FAST, max_examples=80)
+@given(seed=SEEDS, n=st.integers(1, 60), kind=KINDS)
+def test_longest_leg_floor_is_a_lower_bound_reached_by_nothing_shorter(seed, n, kind):
+    pts = random_points(seed, n, kind)
+    ids = list(range(1, n + 1))
+    floor = longest_leg_floor(ids, pts, PATTERN)
+    best = plan(ids, pts, PATTERN, "bottleneck")
+    dist = np.hypot(*(best.slots[None, :, :] - pts[:, None, :]).transpose(2, 0, 1))
+    assert math.isclose(floor, max(dist.min(axis=1).max(), dist.min(axis=0).max()),
+                        rel_tol=1e-12, abs_tol=1e-12)
+    for method in METHODS:
+        assert floor <= plan(ids, pts, PATTERN, method).longest * (1 + 1e-12) + 1e-12
