@@ -17,18 +17,17 @@
 from __future__ import annotations
 
 import argparse
-import json
 import signal
 import sys
 import threading
 import time
-from pathlib import Path
 
 import msgspec
 
 from shoal import keys, wire, zconf
 from shoal import scenario as sc
 from shoal.rng import stream
+from shoal.scenario_io import load as load_scenario
 from shoal.vehicle.events import (
     Publish,
     RxEvent,
@@ -53,31 +52,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="scenario TOML or JSON file (or a shipped scenario's name)")
     parser.add_argument("--run", required=True, help="run name (key prefix shoal/RUN/)")
     zconf.add_arguments(parser)
-
-
-def load_scenario(spec: str) -> sc.Scenario:
-    """A TOML path, the launcher's resolved JSON, or a shipped scenario's name."""
-    path = Path(spec)
-    if path.suffix in (".toml", ".json") or path.exists():
-        try:
-            text = path.read_text()
-        except OSError as e:
-            raise sc.ScenarioError("", f"cannot read {spec}: {e.strerror or e}") from None
-        if path.suffix != ".json":
-            return sc.loads(text)
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise sc.ScenarioError("", f"{spec} is not valid JSON: {e}") from None
-        if not isinstance(data, dict):
-            raise sc.ScenarioError("", f"{spec} must hold a JSON object")
-        return sc.from_dict(data)
-    from importlib import resources
-
-    shipped = resources.files("shoal.launch") / "scenarios" / f"{spec}.toml"
-    if "/" in spec or not shipped.is_file():
-        raise sc.ScenarioError("", f"no scenario file or shipped scenario named {spec!r}")
-    return sc.loads(shipped.read_text())
 
 
 class Agent:

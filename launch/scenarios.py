@@ -11,49 +11,13 @@ and handed to every process, so all of them read exactly the same values.
 from __future__ import annotations
 
 import json
-import tomllib
-from importlib import resources
 from pathlib import Path
 
 from shoal import scenario as sc
+from shoal import scenario_io
 
-
-def shipped_names() -> list[str]:
-    """Names of the scenarios shipped with the package, sorted."""
-    folder = resources.files("shoal.launch") / "scenarios"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
-
-
-def shipped_text(name: str) -> str:
-    return (resources.files("shoal.launch") / "scenarios" / f"{name}.toml").read_text()
-
-
-def _raw_table(spec: str) -> tuple[dict, str]:
-    """The raw (unvalidated) table of a scenario name or path, and where it came from."""
-    path = Path(spec)
-    if path.suffix in (".toml", ".json") or path.exists():
-        try:
-            text = path.read_text()
-        except OSError as e:
-            raise sc.ScenarioError("", f"cannot read {spec}: {e.strerror or e}") from None
-        if path.suffix == ".json":
-            try:
-                data = json.loads(text)
-            except json.JSONDecodeError as e:
-                raise sc.ScenarioError("", f"{spec} is not valid JSON: {e}") from None
-            if not isinstance(data, dict):
-                raise sc.ScenarioError("", f"{spec} must hold a JSON object")
-            return data, str(path)
-        try:
-            return tomllib.loads(text), str(path)
-        except tomllib.TOMLDecodeError as e:
-            raise sc.ScenarioError("", f"{spec} is not valid TOML: {e}") from None
-    names = shipped_names()
-    if spec not in names:
-        raise sc.ScenarioError(
-            "", f"no scenario file or shipped scenario named {spec!r} "
-                f"(shipped: {', '.join(names)})")
-    return tomllib.loads(shipped_text(spec)), f"shipped:{spec}"
+shipped_names = scenario_io.shipped_names
+shipped_text = scenario_io.shipped_text
 
 
 def load(spec: str, sets: list[str] = (), seed: int | None = None,
@@ -64,7 +28,7 @@ def load(spec: str, sets: list[str] = (), seed: int | None = None,
         overrides.append(f"seed={int(seed)}")
     if rtf is not None:
         overrides.append(f"run.rtf={float(rtf)!r}")
-    data, source = _raw_table(spec)
+    data, source = scenario_io.raw_table(spec)
     return sc.from_dict(sc.apply_overrides(data, overrides)), source
 
 

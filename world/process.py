@@ -32,6 +32,7 @@ import msgspec
 
 from shoal import keys, wire, zconf
 from shoal import scenario as sc
+from shoal.scenario_io import load as load_scenario
 
 EXIT_USAGE, EXIT_CONNECT = 2, 3
 FIFO_CAPACITY = 10_000
@@ -54,31 +55,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 # ------------------------------------------------------------------ scenario
-def load_scenario(spec: str) -> sc.Scenario:
-    """A TOML or JSON scenario path, or the name of a shipped scenario.  Raises ScenarioError."""
-    path = Path(spec)
-    if path.suffix in (".toml", ".json") or path.exists():
-        try:
-            text = path.read_text()
-        except OSError as e:
-            raise sc.ScenarioError("", f"cannot read {spec}: {e.strerror or e}") from None
-        if path.suffix != ".json":
-            return sc.loads(text)
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as e:
-            raise sc.ScenarioError("", f"{spec} is not valid JSON: {e}") from None
-        if not isinstance(data, dict):
-            raise sc.ScenarioError("", f"{spec} must hold a JSON object")
-        return sc.from_dict(data)
-    from importlib import resources  # shipped scenarios are package data of shoal.launch
-
-    shipped = resources.files("shoal.launch") / "scenarios" / f"{spec}.toml"
-    if "/" in spec or not shipped.is_file():
-        raise sc.ScenarioError("", f"no scenario file or shipped scenario named {spec!r}")
-    return sc.loads(shipped.read_text())
-
-
 def world_factory(spec: str):
     modname, _, name = spec.partition(":")
     cls = getattr(importlib.import_module(modname), name or "World", None)
