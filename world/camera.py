@@ -96,6 +96,8 @@ class Cameras:
         self.frames_ok = 0
         self.detections = 0
         self.misreads = 0
+        #: called as listener(k, now, frame) for every frame taken (the camera video)
+        self.listener = None
         self._ray_angles = np.linspace(-self.half_fov, self.half_fov, self.cfg.obstacle_rays) \
             if self.cfg.obstacle_rays > 1 else np.zeros(1)
         self._static_filter = pymunk.ShapeFilter(mask=CAT_ROCK | CAT_WALL)
@@ -142,6 +144,8 @@ class Cameras:
             self.next_allowed[k] = now + self.cfg.frame_interval_s
         frames = self.take_many(ks, seqs, now, [compass_read(k) for k in ks])
         for k, frame in zip(ks, frames, strict=True):
+            if self.listener is not None:
+                self.listener(k, now, frame)
             heapq.heappush(self._in_flight, (now + self.cfg.latency_s, self._order, k, frame))
             self._order += 1
 

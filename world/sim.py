@@ -83,7 +83,10 @@ class World:
                                     self.physics.angle, self.physics.pos)
         self.compass = Compass(s, [stream(seed, "compass", v) for v in self.ids])
         self.odom = Odometry(s, [stream(seed, "odom", v) for v in self.ids])
-        self.cameras = Cameras(s, self.physics, [stream(seed, "camera", v) for v in self.ids])
+        cameras = Cameras
+        if s.camera.mode == "rendered":   # OpenCV rendering + ArUco (world/camera_rendered.py)
+            from .camera_rendered import RenderedCameras as cameras
+        self.cameras = cameras(s, self.physics, [stream(seed, "camera", v) for v in self.ids])
         self.channel = AcousticChannel(s.channel, stream(seed, "channel"), self.ids)
         self.t = 0.0
         self.steps = 0
@@ -289,6 +292,7 @@ class World:
             "faults": list(self.faults_applied),
             "camera": {"frames": self.cameras.frames_taken, "ok": self.cameras.frames_ok,
                        "detections": self.cameras.detections,
-                       "misreads": self.cameras.misreads},
+                       "misreads": self.cameras.misreads,
+                       **getattr(self.cameras, "stats", dict)()},
             "cmd_lag_s": {"max": self._lag_max, "mean": self._lag_sum / cmds},
         }
