@@ -272,7 +272,8 @@ class Renderer:
         surface = self._surface(faces, i, (u0, u1), (z0, z1), (s0, s1), (c0, r0),
                                 roi.shape)
         a = np.exp(-rng_h / look.visibility_m).astype(np.float32)
-        shaded = roi + (surface - roi) * a
+        water = self.water[r0:r1 + 1, c0:c1 + 1]     # attenuate toward the water, not the
+        shaded = water + (surface - water) * a         # surface behind (which is hidden)
         np.copyto(roi, shaded, where=mask)
         np.copyto(roi_z, np.broadcast_to(zf, roi_z.shape), where=mask)
         self.faces_drawn += 1
