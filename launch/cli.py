@@ -17,6 +17,7 @@ SUBCOMMANDS = {
     "router": ("shoal.world.router", "the zenoh router process (access control, no logic)"),
     "world": ("shoal.world.process", "the world process (physics, sensors, channel)"),
     "agent": ("shoal.agents.process", "one vehicle process"),
+    "fuzz": ("shoal.launch.fuzz", "a run while random/mutated payloads flood every vehicle key"),
 }
 
 

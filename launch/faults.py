@@ -298,3 +298,58 @@ class Injector:
             if child is not None:
                 self.launch.sup.resume(child)
         self.paused.clear()
+
+
+# ------------------------------------------------------------------ in-process fault runs
+def run_inproc(s: sc.Scenario, out, run: str | None = None,
+               budget_s: float | None = None) -> dict:
+    """One fault run in-process (``shoal run --inproc``'s World and Vehicles, virtual
+    clock): stepped until the formation is complete *after* every fault settled (or
+    ``run.max_sim_s``); returns the summary dict with ``safety`` / ``liveness`` /
+    ``accounting`` and ``crash`` (None, or the exception that escaped).  Deterministic:
+    the benches' many seeds (bench/faults.py) and the tests of the world's fault kinds."""
+    from pathlib import Path
+
+    from shoal import wire
+
+    from . import safety
+    from . import summary as sm
+    from .inproc import InprocRun
+
+    class _Run(InprocRun):
+        def _deliver(self, a, msg):  # the world publishes Rx for a dead vehicle too:
+            if not a.alive and isinstance(msg, wire.Rx):  # record it as the bus recorder
+                self._record(a.tx_key.rsplit("/", 1)[0] + "/rx", msg)
+                return
+            super()._deliver(a, msg)
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    run = run or re.sub(r"[^A-Za-z0-9_.-]", "_", f"{s.name}-{s.seed}")
+    r = _Run(s, run, out)
+    settle = settle_time(s)
+    n_proc = sum(f.kind in PROCESS_KINDS for f in s.faults)
+    t_complete, crash = None, None
+    try:
+        while r.world.t < s.run.max_sim_s - 1e-9:
+            r.step()
+            if r.world.t + 1e-9 >= settle and len(r.process_faults) >= n_proc \
+                    and all(a.paused_until <= r.world.t for a in r.adapters.values()) \
+                    and r.state.complete():
+                t_complete = r.world.t
+                break
+    except Exception as e:  # noqa: BLE001 - a crash is the finding
+        crash = f"{type(e).__name__}: {e}"
+    finally:
+        r.close()
+    wr = r.world_report()
+    summary = sm.assemble(s, r.state, world_report=wr, processes=[], wall_s=r.wall_run,
+                          run_wall_s=r.wall_run, converged=t_complete is not None,
+                          end_reason="formation complete" if t_complete is not None
+                          else ("crash" if crash else "max_sim_s"),
+                          run=run, failure=crash, cpu_s=None, recorder=None, mode="inproc")
+    summary.update(safety.evaluate(s, out / "run.mcap", wr, t_complete=t_complete,
+                                   budget_s=budget_s))
+    summary["crash"] = crash
+    summary["process_faults"] = r.process_faults
+    return summary

@@ -52,6 +52,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--dry-run", action="store_true",
                    help="print the launch plan (every process and its command line) and exit")
     p.add_argument("--video", action="store_true", help="also write replay.mp4")
+    p.add_argument("--camera-video", type=int, action="append", default=[], metavar="ID",
+                   help="also write vehicle ID's camera frames as DIR/camera-ID.mp4 (the world "
+                        "renders them; repeatable; docs/camera.md)")
     p.add_argument("--port", type=int, default=None,
                    help="router TCP port on 127.0.0.1 (default: a free port)")
     p.add_argument("--no-acl", action="store_true",
@@ -101,8 +104,9 @@ def _auth(user: str, creds: dict[str, str] | None) -> tuple[str, ...]:
 
 
 def plan(s: sc.Scenario, out: Path, port: int, run: str,
-         creds: dict[str, str] | None) -> list[ProcSpec]:
-    """Every process of the run with its command line (``creds`` None: no access control)."""
+         creds: dict[str, str] | None, camera_video=()) -> list[ProcSpec]:
+    """Every process of the run with its command line (``creds`` None: no access control;
+    ``camera_video``: vehicle ids whose camera video the world writes)."""
     endpoint = f"tcp/127.0.0.1:{port}"
     scen = str(out / "scenario.json")
     auth = ("--auth-dir", str(out / "auth")) if creds is not None else ("--no-auth",)
@@ -110,12 +114,19 @@ def plan(s: sc.Scenario, out: Path, port: int, run: str,
                                        "--count", str(s.swarm.count), *auth)),
              ProcSpec("world", _shoal("world", "--scenario", scen, "--run", run,
                                       "--connect", endpoint, *_auth("world", creds),
-                                      "--out", str(out)))]
+                                      "--out", str(out),
+                                      *(a for v in camera_video
+                                        for a in ("--camera-video", str(v)))))]
     for i in range(1, s.swarm.count + 1):
         specs.append(ProcSpec(f"agent-{i}", _shoal(
             "agent", "--id", str(i), "--scenario", scen, "--run", run, "--connect", endpoint,
             *_auth(f"vehicle{i}", creds)), required=False))
     return specs
+
+
+def camera_videos(args) -> list[int]:
+    """The distinct ``--camera-video`` ids (an args namespace without the option: none)."""
+    return list(dict.fromkeys(getattr(args, "camera_video", None) or []))
 
 
 def redact(argv) -> list[str]:
@@ -219,6 +230,10 @@ class Launch:
         self.t_started_wall: float | None = None
         self.t_stopped_wall: float | None = None
         self.injector = faults.Injector(self)
+        #: called with the Launch on every supervise iteration (the fuzzer) ...
+        self.hooks: list = []
+        #: ... and the run may not end while one of these says True
+        self.holds: list = []
         #: sim time the formation was first seen complete after the last fault healed
         self.t_complete: float | None = None
 
@@ -350,7 +365,10 @@ class Launch:
                 self.ctl("start")  # the world may have missed it; start is idempotent
                 last_start_sent = now
             self.injector.tick(self.state.t)
-            if self.state.complete() and self.injector.settled(self.state):
+            for hook in self.hooks:
+                hook(self)
+            if self.state.complete() and self.injector.settled(self.state) \
+                    and not any(hold(self) for hold in self.holds):
                 self.t_complete = self.state.t
                 self.end_reason = "formation complete"
                 return
@@ -509,7 +527,7 @@ def finish(launch: Launch, wall0: float, converged: bool) -> dict | None:
     return summary
 
 
-def execute(args, s: sc.Scenario, out: Path) -> int:
+def execute(args, s: sc.Scenario, out: Path, hooks=(), holds=(), on_launch=None) -> int:
     from shoal.world import acl
 
     wall0 = time.monotonic()
@@ -518,13 +536,18 @@ def execute(args, s: sc.Scenario, out: Path) -> int:
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("world.json", "summary.json", "pids.json", "replay.mp4"):
         (out / stale).unlink(missing_ok=True)  # a reused DIR must not mix two runs
+    for stale in out.glob("camera-*.mp4"):
+        stale.unlink(missing_ok=True)
     scenarios.write_resolved(out, s)
     creds = None
     if not args.no_acl:
         creds = acl.make_credentials(s.swarm.count)
         acl.write_auth_dir(out / "auth", creds)
-    specs = plan(s, out, port, run, creds)
+    specs = plan(s, out, port, run, creds, camera_videos(args))
     launch = Launch(args, s, out, port, run, creds)
+    launch.hooks, launch.holds = list(hooks), list(holds)
+    if on_launch is not None:
+        on_launch(launch)
     code = EXIT_OK
     with launch.interrupted:
         try:
@@ -566,7 +589,8 @@ def execute(args, s: sc.Scenario, out: Path) -> int:
         code = EXIT_NOT_CONVERGED
     if summary is not None:
         print(f"outputs in {out}: summary.json, run.mcap, trajectories.png"
-              + (", replay.mp4" if args.video else ""))
+              + (", replay.mp4" if args.video else "")
+              + "".join(f", camera-{v}.mp4" for v in camera_videos(args)))
     return code
 
 
@@ -579,6 +603,15 @@ def main(args) -> int:
         scenarios.check_spawn(s)
     except (sc.ScenarioError, SpawnError, faults.FaultSpecError) as e:
         print(f"error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    bad_ids = [v for v in camera_videos(args) if not 1 <= v <= s.swarm.count]
+    if bad_ids:
+        print(f"error: --camera-video {bad_ids[0]}: no such vehicle (ids 1..{s.swarm.count})",
+              file=sys.stderr)
+        return EXIT_INPUT
+    if camera_videos(args) and args.inproc:
+        print("error: --camera-video is written by the world process; the in-process runner "
+              "(--inproc) does not support it yet", file=sys.stderr)
         return EXIT_INPUT
     out = Path(args.out) if args.out else Path("runs") / run_name(s)
     if args.inproc:
@@ -593,7 +626,8 @@ def main(args) -> int:
     if args.dry_run:
         port = args.port or free_port()
         creds = None if args.no_acl else {}
-        print(format_plan(s, plan(s, out, port, run_name(s), creds), out, run_name(s), port,
+        print(format_plan(s, plan(s, out, port, run_name(s), creds, camera_videos(args)), out,
+                          run_name(s), port,
                           acl=not args.no_acl))
         return EXIT_OK
     return execute(args, s, out)

@@ -58,6 +58,8 @@ class RunState:
         self.senders: Counter = Counter()  # vehicle ids seen publishing on their own keys
         self.alive: set[str] = set()       # liveliness tokens currently up (world, agent/<id>)
         self.epoch_start: dict[int, float] = {}
+        #: messages refused: "status_spoofed" (a Status whose src is not its key's id)
+        self.dropped: Counter = Counter()
 
     # ------------------------------------------------------------------ feeding
     def feed(self, key: str, msg) -> None:
@@ -72,6 +74,9 @@ class RunState:
         elif isinstance(msg, wire.Truth):
             self._truth(msg)
         elif isinstance(msg, wire.Status):
+            if parsed is not None and int(parsed[0]) != int(msg.src):
+                self.dropped["status_spoofed"] += 1  # another vehicle's name: not its word
+                return
             self._status(msg)
         elif isinstance(msg, wire.Event):
             self.events.append(msg)
