@@ -39,10 +39,10 @@ from .sensors import Compass, Odometry
 #: fault kinds the world applies; kill, restart, pause, world-restart are the launcher's and
 #: are ignored here (counted as ``drops["fault"]["not_world"]``)
 WORLD_FAULTS = ("partition", "loss", "delay", "duplicate", "reorder", "blackout", "misread",
-                "compass-bias")
-#: channel faults the world does not implement yet: rejected (drops["fault"]["invalid"],
-#: Event "fault-rejected"); "swizzle" needs per-link cuts in the channel (docs/world.md)
-UNSUPPORTED_FAULTS = ("swizzle",)
+                "compass-bias", "swizzle")
+#: channel faults the world does not implement: rejected (drops["fault"]["invalid"],
+#: Event "fault-rejected")
+UNSUPPORTED_FAULTS: tuple[str, ...] = ()
 _EPS = 1e-9
 
 
@@ -101,6 +101,8 @@ class World:
              if f.kind in WORLD_FAULTS + UNSUPPORTED_FAULTS and schedule_faults),
             key=lambda f: f.at_s)
         self._misread_until: dict[int, float] = {}
+        self._swizzle_steps: list[tuple[float, tuple[int, ...]]] = []
+        self._swizzles = 0
         self._events: list[wire.Event] = []
         self._contacts: list[tuple[int, int, float]] = []
         self._sense_every = max(1, round(1.0 / (s.world.sense_hz * s.world.dt)))
@@ -194,10 +196,44 @@ class World:
             if f.value is None:
                 raise ValueError("fault 'compass-bias' needs 'value' (degrees added to the bias)")
             self.compass.jump(k, f.value)
+        elif f.kind == "swizzle":
+            self._swizzle(f)
         detail = {key: val for key, val in msgspec.to_builtins(f).items() if val is not None}
         detail.pop("at_s", None)
         self.faults_applied.append({"t": self.t, **detail})
         self._events.append(wire.Event(t=self.t, kind="fault", detail=detail))
+
+    def _swizzle(self, f: Fault) -> None:
+        """FoundationDB's "swizzle-clogging" with node cuts: clog ``value`` vehicles (default
+        half, rounded up) one at a time, every ``h`` s, then unclog them in another random
+        order; a clogged vehicle has every link cut (a singleton partition group), so the
+        cut set grows and shrinks one vehicle at a time.  ``h = duration / (2k - 1)``: the
+        last one heals at ``at + duration``.  Order from stream (seed, "swizzle", index).
+        Per-link cuts (one pair at a time) would need a link-level channel API; node cuts
+        are expressible with ``set_partition`` (docs/reliability.md)."""
+        n = len(self.ids)
+        k = math.ceil(n / 2) if f.value is None else int(f.value)
+        if not 1 <= k <= n or f.value is not None and k != f.value:
+            raise ValueError(f"fault 'swizzle' value {f.value} is not a count in 1..{n}")
+        rng = stream(self.s.seed, "swizzle", self._swizzles)
+        self._swizzles += 1
+        chosen = [int(self.ids[i]) for i in rng.permutation(n)[:k]]
+        heal = [chosen[i] for i in rng.permutation(k)]
+        h = f.duration_s / (2 * k - 1) if k > 1 else f.duration_s
+        steps = [(self.t + i * h, tuple(sorted(chosen[:i + 1]))) for i in range(k)]
+        steps += [(self.t + (k + j) * h, tuple(sorted(set(chosen) - set(heal[:j + 1]))))
+                  for j in range(k)]
+        self._swizzle_steps = sorted(self._swizzle_steps + steps)
+
+    def _swizzle_due(self) -> None:
+        while self._swizzle_steps and self._swizzle_steps[0][0] <= self.t + _EPS:
+            _, clogged = self._swizzle_steps.pop(0)
+            if clogged:
+                self.channel.set_partition([[v] for v in clogged], False, math.inf)
+            else:
+                self.channel.clear_partition()
+            self._events.append(wire.Event(t=self.t, kind="fault", detail={
+                "kind": "swizzle-step", "clogged": list(clogged)}))
 
     def _faults_due(self) -> None:
         while self._scheduled and self._scheduled[0].at_s <= self.t + _EPS:
@@ -208,6 +244,7 @@ class World:
                 self._drop("fault", "invalid")
                 self._events.append(wire.Event(t=self.t, kind="fault-rejected",
                                                detail={"error": str(e)[:400]}))
+        self._swizzle_due()
         for k, until in list(self._misread_until.items()):
             if self.t + _EPS >= until:
                 self.cameras.misread_p[k] = self.s.camera.misread_p

@@ -195,7 +195,7 @@ def test_faults_scheduled_and_injected_and_bad_ones_counted():
     w.apply_fault({"kind": "blackout", "vehicle": 40, "duration_s": 1.0})
     w.apply_fault({"kind": "nonsense"})
     w.apply_fault("not a dict")
-    w.apply_fault({"kind": "swizzle", "duration_s": 5.0})   # not implemented: refused
+    w.apply_fault({"kind": "swizzle", "duration_s": 5.0, "value": 40})  # 40 of 6: refused
     assert w.drops["fault"] == {"not_world": 1, "invalid": 4}
     out = w.step()
     assert [m.kind for k, m in out if k == keys.world("r", "event")] == \
