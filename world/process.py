@@ -49,6 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None, metavar="DIR", help="write DIR/world.json")
     parser.add_argument("--autostart", action="store_true",
                         help="start the clock at once instead of waiting for Ctl start")
+    parser.add_argument("--camera-video", type=int, action="append", default=[], metavar="ID",
+                        help="write vehicle ID's camera frames to DIR/camera-ID.mp4 "
+                             "(needs --out; repeatable)")
     parser.add_argument("--world-class", default="shoal.world.sim:World",
                         help=argparse.SUPPRESS)  # tests: MODULE:NAME of a stand-in World
     zconf.add_arguments(parser)
@@ -288,6 +291,20 @@ def _jsonable(o):
     raise TypeError(f"{type(o).__name__} is not JSON-able")
 
 
+def camera_videos(world, args) -> list:
+    """``--camera-video ID``: attach a video writer per id (launch/camera_video.py); the
+    world writes them because it renders.  ValueError for a bad id or a missing ``--out``."""
+    ids = list(dict.fromkeys(getattr(args, "camera_video", None) or []))
+    if not ids:
+        return []
+    if not args.out:
+        raise ValueError("--camera-video needs --out DIR (the video is DIR/camera-ID.mp4)")
+    from shoal.launch import camera_video
+
+    return [camera_video.CameraVideo(world, vid, camera_video.path_for(args.out, vid))
+            for vid in ids]
+
+
 def _stop_flag() -> threading.Event:
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
@@ -300,6 +317,7 @@ def main(args: argparse.Namespace) -> int:
         keys.prefix(args.run)
         scenario = load_scenario(args.scenario)
         world = world_factory(args.world_class)(scenario, args.run)
+        videos = camera_videos(world, args)
     except (sc.ScenarioError, ValueError, ImportError) as e:
         print(f"shoal world: {e}", file=sys.stderr)
         return EXIT_USAGE
@@ -318,6 +336,8 @@ def main(args: argparse.Namespace) -> int:
         loop.wait_for_start(args.autostart)
         loop.run_clock()
         report = loop.report()
+    if videos:
+        report["camera_video"] = [v.close() for v in videos]
     if args.out:
         write_report(args.out, report)
     return 0
