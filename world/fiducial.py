@@ -33,6 +33,10 @@ CELLS = 6
 TEXELS_PER_CELL = 4
 #: marker side as a fraction of the smaller of the hull face's height and width
 MARKER_FRAC = 0.75
+#: sub-pixel corner window as a fraction of a marker cell: OpenCV's default 0.3 leaves a
+#: +3.5 % range bias at 6 m (blur and low contrast shrink the thresholded border); 0.6-0.7
+#: removes most of it, 0.8 and more overshoot into the next cell (docs/camera.md)
+REFINE_WINDOW = 0.65
 #: grey levels of the paint (before attenuation)
 BLACK, WHITE, HULL_PAINT = 25.0, 235.0, 190.0
 
@@ -100,6 +104,7 @@ class MarkerDetector:
         params = cv2.aruco.DetectorParameters()
         if refine:
             params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+            params.relativeCornerRefinmentWinSize = REFINE_WINDOW
         self.detector = cv2.aruco.ArucoDetector(dictionary_for(max_id), params)
         h = side_m / 2   # corner order of the detector: top-left, top-right, bottom-right, -left
         self.obj = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], dtype=np.float64)
