@@ -78,8 +78,9 @@ class Strategy(_S):
     #: ADWCC stopping threshold as a fraction of d_e (Alg. 2 eps_tr)
     eps_tr_frac: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 0.05
     #: "paper": stop when the damped step |e_i| < eps_tr; "bounded": stop when the
-    #: undamped mean neighbour error is below eps_tr as well (docs/adwcc.md)
-    stop_rule: Literal["paper", "bounded"] = "bounded"
+    #: undamped mean neighbour error is below eps_tr as well (docs/adwcc.md); "mean":
+    #: bounded, or the mean of the last loops' estimates below eps_tr (docs/performance.md)
+    stop_rule: Literal["paper", "bounded", "mean"] = "mean"
     q: Annotated[float, msgspec.Meta(ge=1.0, le=1e6)] = 1.0
     c: Annotated[float, msgspec.Meta(ge=1.0, le=1e6)] = 1.0
     #: an obstacle closer than this along the path means "hampered" (m)
@@ -91,6 +92,18 @@ class Strategy(_S):
     #: ADWCC beta (eq. 7): "paper" = x in metres as printed (steps stall beyond ~1.6 d_e);
     #: "cosine" = x = |cos(e_ij, e_hat)|, scale-free (docs/adwcc.md); pass to adwcc.update
     beta: Literal["paper", "cosine"] = "paper"
+    #: a hampered vehicle: "adwcc" = Alg. 2 loops from where it stopped (the paper);
+    #: "detour" = around the obstacle, on along the leg, ADWCC near the goal (docs/performance.md)
+    hampered: Literal["adwcc", "detour"] = "detour"
+    #: frames of each ADWCC / consensus loop: "full" = 24 (Alg. 2 lines 4-6); "sector" = only
+    #: where the plan expects neighbours, full scan if too few seen (docs/performance.md)
+    loop_scan: Literal["full", "sector"] = "sector"
+    #: step of a loop: "adwcc" = eq. 6 (beta <= 0.5 damps it); "estimate" = the undamped
+    #: error estimate while it exceeds FAR_EPS x eps_tr, eq. 6 nearer (docs/performance.md)
+    step: Literal["adwcc", "estimate"] = "estimate"
+    #: "adwcc": unhampered vehicles too run ADWCC loops once all legs should be over
+    #: (corrects the movement error of dead reckoning; docs/performance.md); "none": paper
+    settle: Literal["none", "adwcc"] = "none"
 
 
 class Run(_S):
