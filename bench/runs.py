@@ -3,6 +3,7 @@
     python bench/runs.py                         # every shipped scenario, defaults
     python bench/runs.py paper-blender-6 open-water-10 --rtf 40
     python bench/runs.py paper-blender-6 --controllers hybrid consensus --seeds 1 2 3
+    python bench/runs.py --inproc --set strategy.loop_scan=full   # in one process, fast
 
 One ``shoal run`` at a time (real processes: router, world, one per vehicle), outputs in
 ``runs/bench/<name>-<controller>-<seed>``.  Columns: t_cvg, t_lb, t_cvg / t_lb, mean time
@@ -22,9 +23,11 @@ from shoal.launch import scenarios
 
 
 def one(name: str, controller: str, seed: int | None, rtf: float | None, out: Path,
-        extra: list[str]) -> dict:
+        extra: list[str], inproc: bool = False) -> dict:
     argv = [sys.executable, "-m", "shoal.launch.cli", "run", name, "--out", str(out),
             "--progress", "never", "--set", f"strategy.controller={controller}", *extra]
+    if inproc:
+        argv.append("--inproc")
     if seed is not None:
         argv += ["--seed", str(seed)]
     if rtf is not None:
@@ -69,6 +72,8 @@ def main() -> int:
     p.add_argument("--rtf", type=float, default=None)
     p.add_argument("--out", default="runs/bench")
     p.add_argument("--set", action="append", default=[], help="extra --set for every run")
+    p.add_argument("--inproc", action="store_true",
+                   help="shoal run --inproc: one process, virtual clock (fast, deterministic)")
     a = p.parse_args()
     names = a.names or scenarios.shipped_names()
     extra = [x for kv in a.set for x in ("--set", kv)]
@@ -77,7 +82,7 @@ def main() -> int:
         for ctl in a.controllers:
             for seed in a.seeds:
                 out = Path(a.out) / f"{name}-{ctl}-{seed if seed is not None else 'default'}"
-                s = one(name, ctl, seed, a.rtf, out, extra)
+                s = one(name, ctl, seed, a.rtf, out, extra, a.inproc)
                 rows.append(row(name, ctl, s))
                 print("  ".join(rows[-1]) + ("  " + s["_stderr"][0] if s["_stderr"] else ""),
                       file=sys.stderr, flush=True)

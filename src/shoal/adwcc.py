@@ -37,7 +37,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import null_space
 
-STOP_RULES = ("paper", "bounded")
+STOP_RULES = ("paper", "bounded", "mean")  # "mean": "bounded" here, plus the vehicle's
+# mean over loops (shoal.vehicle.motion; one update sees one loop only)
 BETA_MODES = ("paper", "cosine")
 EDGE_MODES = ("star", "complete")
 
@@ -201,7 +202,7 @@ def stop_test(step: np.ndarray, error: np.ndarray, eps_tr: float, stop_rule: str
     if not have_neighbours:
         return False
     ok = bool(np.hypot(*step) < eps_tr)
-    return ok and bool(np.hypot(*error) < eps_tr) if stop_rule == "bounded" else ok
+    return ok and bool(np.hypot(*error) < eps_tr) if stop_rule != "paper" else ok
 
 
 def update(own_ord: int, measured: Mapping[int, tuple[float, float]],

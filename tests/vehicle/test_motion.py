@@ -82,16 +82,20 @@ def u_trap(cx, cy, half=1.5, depth=3.5, r=0.35, gap=0.05):
     return bottom + arms
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_vehicle_walled_in_by_a_concave_obstacle_escapes(seed):
+@pytest.mark.parametrize("seed,hampered", [(0, "adwcc"), (1, "adwcc"), (0, "detour"),
+                                           (1, "detour")])
+def test_vehicle_walled_in_by_a_concave_obstacle_escapes(seed, hampered):
+    """The paper's way (ADWCC loops, escape when stuck) and the detour (around the U, then
+    the leg) both get out of the trap to the slot without touching a rock."""
     sx, sy = 3.5, -6.06
     circles = u_trap(sx, sy - 2.0)
-    sc, h, plan = setup((sx, sy - 4.0), circles=circles, seed=seed)
-    h.adopt(ME, plan)  # the whole mission: transit, hampered, ADWCC, escape
+    sc, h, plan = setup((sx, sy - 4.0), circles=circles, seed=seed, hampered=hampered)
+    h.adopt(ME, plan)  # the whole mission: transit, hampered, (detour), ADWCC, escape
     h.run(3000, stop=lambda h: h.vehicles[ME].phase == "arrived")
     v = h.vehicles[ME]
     assert v.outcome == "arrived", v.ctx.log
-    assert v.ctx.hampered and v.ctx.escapes >= 1
+    assert v.ctx.hampered
+    assert (v.ctx.escapes if hampered == "adwcc" else v.ctx.detours) >= 1, v.ctx.log
     assert dist_to_slot(h, plan) < 2 * scenario.eps_tr(sc)
     path = np.array(h.world.path[ME])
     c = np.array(circles)

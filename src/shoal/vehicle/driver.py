@@ -10,6 +10,7 @@ and camera frames that come back in ``Sense`` messages:
   watch and, unless the watch says stop, the next ``Frame`` is requested; ends with the
   ``Go``'s final report, or - after the driver sent ``Stop`` - with the final report of
   either the ``Go`` or the ``Stop``.
+* ``Wait``: answered with the sim time once its deadline passed (at once for 0 s).
 * A request unanswered past its deadline (sim time) is re-issued (turn, frame) or ended as
   ``timeout`` (move, after a ``Stop``), and counted.
 """
@@ -25,7 +26,7 @@ import numpy as np
 from shoal import wire
 from shoal.scenario import Scenario
 
-from .primitives import Move, MoveResult, Request, Snap, Turn
+from .primitives import Move, MoveResult, Request, Snap, Turn, Wait
 
 FINAL = ("done", "blocked", "stopped")
 SLACK_S = 5.0
@@ -106,6 +107,11 @@ class Driver:
             o = self._odo()
             self._wait = _Wait("move", seq, req, dl, odo0=(float(o[0]), float(o[1])))
             self._wait.frame_seq = self._send(wire.Frame())
+        elif isinstance(req, Wait):
+            if req.seconds <= 0:
+                self._step(self.now)
+                return
+            self._wait = _Wait("wait", 0, req, self.now + float(req.seconds))
         else:
             raise TypeError(f"unknown request {req!r}")
         self._arm(self._wait.deadline)
@@ -155,6 +161,9 @@ class Driver:
         if w is None or now < w.deadline - 1e-9:
             if w is not None:
                 self._arm(w.deadline)
+            return
+        if w.kind == "wait":
+            self._finish(now)
             return
         self.timeouts += 1
         if w.kind == "move":

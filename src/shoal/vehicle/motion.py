@@ -1,5 +1,5 @@
 """Moving to the slot: transit (Strategy 1 (1)), the ADWCC loop (Alg. 2, Strategy 1 (2)),
-the consensus baseline loop (DESIGN.md §8) and the escape from a loop that makes no progress.
+the consensus baseline loop (DESIGN.md §8); escapes and detours are in :mod:`.detour`.
 
 All are generator procedures (see :mod:`.primitives`) driven by the machine.
 
@@ -7,7 +7,10 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   frame taken while moving (the camera looks along the heading) is checked for obstacle
   points in the path corridor (half-width ``width/2 + CORRIDOR_MARGIN_M``) closer than
   ``strategy.clearance_m`` (and than what is left of the leg); such a frame, or the
-  autopilot's ``blocked``, makes the vehicle *hampered*: it stops and switches to ADWCC.
+  autopilot's ``blocked``, makes the vehicle *hampered*: it stops and, with
+  ``strategy.hampered = "adwcc"`` (the paper), switches to ADWCC loops; with ``"detour"``
+  (default, a deviation: docs/performance.md) it first goes around what it saw and resumes
+  the leg (:func:`.detour.detour`), looping only near the goal.
 * **ADWCC / consensus loop.**  scan -> vectors to perceived neighbours whose ord is in the
   plan -> ``update`` -> stop, or ``Go(|step|, angle(step))``.  Each vehicle loops on its own
   schedule (asynchronous).  Obstacle points of the scan are clustered (single linkage at the
@@ -15,16 +18,44 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   obstacle ``d_io`` (its nearest point): the paper's ``e_io`` are obstacles, not pixels.
   Deviation: a step is capped at ``d_e`` (one pattern spacing) so that a wrong sighting can
   never send a vehicle far away in one loop.
+* **Sector scans** (``strategy.loop_scan = "sector"``, default; a deviation from Alg. 2
+  lines 4-6, which scan 24 frames every loop).  The vehicle keeps an estimate ``est`` of
+  the vector to its slot (the last ``error`` of the update, minus the moves since; dead
+  reckoning before the first loop), so it knows where the plan expects each neighbour:
+  ``d*_ij + est``.  It takes frames only at the fewest headings whose field of view covers
+  the ``SECTOR_TARGETS`` nearest expected neighbours in camera range and the direction it
+  is about to move in (:func:`.scan.sector_headings`); a sector scan that sees fewer than
+  ``min(2, targets)`` planned neighbours is followed by the full scan.
+* **Far steps** (``strategy.step = "estimate"``, default; a deviation).  eq. 6 moves at
+  most half the error a loop (beta <= 0.5) and each loop costs a scan; while the undamped
+  estimate ``error`` is longer than ``FAR_EPS`` x eps_tr the loop moves by it (plus the
+  obstacle term) instead, and by eq. 6 nearer the slot, where noise dominates the estimate.
+* **Blocked slot** (a deviation).  A slot the plan put on or next to a rock (TOLC cannot
+  know the rocks) is unreachable: the obstacle term of eq. 6 balances the pull, the
+  undamped error never falls below ``eps_tr`` and the paper's loop would escape and come
+  back forever.  When the estimated slot lies within ``2 r`` of an obstacle point the loop
+  moves (undamped) to :func:`free_goal`, the free spot nearest the slot on the way to it,
+  and stops when that move is below ``eps_tr``, made no new best error in ``STUCK_LOOPS``
+  loops, or was cut short by the obstacle: *arrived, slot blocked* (logged,
+  ``ctx.slot_blocked``).  Moves of a loop are watched with a clearance of one hull
+  length (not ``strategy.clearance_m``): the loop must be able to come close to a rock by
+  its slot; the obstacle term keeps it off.
+* **Mean stop** (``strategy.stop_rule = "mean"``, default; a deviation).  The bounded rule
+  (docs/adwcc.md) needs one loop's undamped estimate below ``eps_tr``; with +-10 % image
+  noise a loop's estimate jitters by about that much, so the loop could run on at its noise
+  floor.  "mean" also stops when the mean of the last ``FIX_LOOPS`` (>= 2) estimates, each
+  carried along by the moves since, is below ``eps_tr``.
 * **No progress.**  The loop is *stuck* when two consecutive moves were cut short (blocked
-  or hampered before half the step), or when, with an obstacle within ``2 clearance``, the
-  error estimate ``|error|`` made no new best (by 10 %) in ``STUCK_LOOPS`` loops, or when
-  the step direction flipped back and forth twice.  Then it *escapes*: follow the obstacle
-  boundary (move along the tangent of the nearest obstacle point, keeping the obstacle on
-  the same side, turning away from it when the way ahead is blocked) in short legs; after
-  each leg look towards the goal and leave as soon as the corridor to the goal (up to the
-  camera range) is clear - leaving at the first free metre would lead straight back into
-  a concave trap; give up
-  following after ``ESCAPE_MAX_LEGS`` legs or ``ESCAPE_MAX_D`` x d_e, then resume the loop.
+  or hampered before half the step), or when, with an obstacle within ``2 clearance``, a
+  slot not blocked and the estimate longer than ``FAR_EPS`` x eps_tr, the error estimate ``|error|`` made no new best (by 10 %) in
+  ``STUCK_LOOPS`` loops, or when steps longer than ``2 eps_tr`` flipped direction back and
+  forth twice (shorter ones are the noise floor, not an oscillation).  Then it *escapes*
+  (:func:`.detour.escape`) and resumes the loop.
+* **Settle** (``strategy.settle = "adwcc"``; a deviation, off by default).  In the paper
+  an unhampered vehicle ends at its dead-reckoned slot, carrying its movement error
+  (``noise.move``: +-10 % of the leg).  With settle it runs the ADWCC loop too, once every
+  unhampered member should have ended its leg (:func:`transit_all_s`, from the plan's
+  legs), so the neighbours it measures are where they will stay.
 * After ``strategy.max_loops`` loops without stopping the vehicle gives up (reported).
 """
 
@@ -42,17 +73,20 @@ from scipy.spatial import cKDTree
 from shoal import wire
 from shoal.scenario import Scenario, eps_tr
 
+from .detour import detour, escape
 from .planning import Algorithms, EpochPlan
-from .primitives import Move, MoveResult, Request, Snap, Turn, corridor_blocked, heading_of, unit
-from .scan import ScanResult, scan
+from .primitives import Move, MoveResult, Request, Wait, corridor_blocked, heading_of, unit
+from .scan import ScanResult, scan, sector_headings
 
 CORRIDOR_MARGIN_M = 0.25
 STUCK_LOOPS = 3
 STUCK_GAIN = 0.9
-ESCAPE_MAX_LEGS = 16
-ESCAPE_MAX_D = 4.0  # x d_e
-ESCAPE_TURN_DEG = 30.0
-ESCAPE_TURN_TRIES = 6
+SECTOR_TARGETS = 4
+FIX_LOOPS = 4
+SETTLE_SPEED = 0.8  # x max_speed: the pace of a leg assumed by the settle wait
+SETTLE_MARGIN_S = 3.0
+FAR_EPS = 2.0  # x eps_tr: beyond, strategy.step "estimate" moves by the undamped estimate
+SECTOR_RANGE = 0.8  # x camera range: neighbours expected farther are not aimed at
 
 Proc = Generator[Request, object, str]
 
@@ -70,9 +104,13 @@ class MotionContext:
     set_phase: Callable[[str], None]
     loops: int = 0
     escapes: int = 0
+    detours: int = 0
+    frames: int = 0  # camera frames of the loops' scans
     hampered: bool = False
     gave_up: bool = False
+    slot_blocked: bool = False
     last_error: float | None = None
+    last_obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     log: list[str] = field(default_factory=list)
 
     @property
@@ -82,6 +120,11 @@ class MotionContext:
     @property
     def slot(self) -> np.ndarray:
         return np.asarray(self.plan.slot[self.me], dtype=float)
+
+    def watch(self, heading: float, total: float, clear: float | None = None
+              ) -> Callable[[wire.CameraFrame, float], bool]:
+        """The hamper watch of a move; keeps the obstacle points that stopped it."""
+        return hamper_watch(self, heading, total, clear)
 
 
 def obstacle_vectors(points, link: float) -> np.ndarray:
@@ -99,18 +142,23 @@ def obstacle_vectors(points, link: float) -> np.ndarray:
     return p[order[first]]
 
 
-def hamper_watch(ctx: MotionContext, heading: float, total: float
+def hamper_watch(ctx: MotionContext, heading: float, total: float, clear: float | None = None
                  ) -> Callable[[wire.CameraFrame, float], bool]:
-    """A Move watch: an obstacle in the corridor closer than the clearance (and than the
-    rest of the leg plus half a hull)."""
-    clear, half = ctx.sc.strategy.clearance_m, ctx.half_width
+    """A Move watch: an obstacle in the corridor closer than ``clear`` (default the
+    clearance; and than the rest of the leg plus half a hull).  The frame's obstacle points
+    are kept in ``ctx.last_obstacles`` (for a detour)."""
+    clear = ctx.sc.strategy.clearance_m if clear is None else clear
+    half = ctx.half_width
     tip = ctx.sc.vehicle.length_m / 2
 
     def watch(frame: wire.CameraFrame, travelled: float) -> bool:
         if not frame.ok or not frame.obstacles:
             return False
         ahead = min(clear, max(0.0, total - travelled) + tip)
-        return corridor_blocked(frame.obstacles, heading, ahead, half)
+        hit = corridor_blocked(frame.obstacles, heading, ahead, half)
+        if hit:
+            ctx.last_obstacles = np.asarray(frame.obstacles, dtype=float).reshape(-1, 2)
+        return hit
     return watch
 
 
@@ -120,7 +168,7 @@ def transit(ctx: MotionContext) -> Proc:
     d, eta = ctx.plan.legs[ctx.me]
     if d <= 1e-6:
         return "arrived"
-    res = yield Move(d, eta, hamper_watch(ctx, eta, d))
+    res = yield Move(d, eta, ctx.watch(eta, d))
     if isinstance(res, MoveResult) and res.state == "done" and not res.hampered:
         return "arrived"
     ctx.hampered = True
@@ -131,7 +179,8 @@ def transit(ctx: MotionContext) -> Proc:
 class Progress:
     """No-progress detection over the loops of one ADWCC run."""
 
-    def __init__(self):
+    def __init__(self, flip_min: float = 0.0):
+        self.flip_min = flip_min
         self.best = math.inf
         self.since_best = 0
         self.short_moves = 0
@@ -143,12 +192,14 @@ class Progress:
             self.best, self.since_best = err, 0
         else:
             self.since_best += 1
-        if self.last_step is not None and float(np.dot(unit(heading_of(step)),
-                                                       unit(heading_of(self.last_step)))) < -0.7:
+        big = float(np.hypot(*step)) > self.flip_min
+        if big and self.last_step is not None and float(
+                np.dot(unit(heading_of(step)), unit(heading_of(self.last_step)))) < -0.7:
             self.flips += 1
-        else:
+        elif big:
             self.flips = 0
-        self.last_step = step
+        if big:
+            self.last_step = step
         return (self.short_moves >= 2 or self.flips >= 2
                 or (obstacle_near and self.since_best >= STUCK_LOOPS))
 
@@ -158,12 +209,84 @@ class Progress:
             else 0
 
     def reset(self) -> None:
-        self.__init__()
+        self.__init__(self.flip_min)
+
+
+class Fixes:
+    """The last ``FIX_LOOPS`` estimates of the way to the slot, each moved along with the
+    vehicle since (odometry), for the ``stop_rule = "mean"`` test: one loop's estimate
+    carries the image noise of a few sightings, the mean of k has 1/sqrt(k) of it."""
+
+    def __init__(self):
+        self.v: list[np.ndarray] = []
+
+    def add(self, est: np.ndarray) -> float | None:
+        """Record an estimate; the length of the mean of the last k >= 2 (else None)."""
+        self.v = [*self.v[-(FIX_LOOPS - 1):], np.asarray(est, dtype=float)]
+        return float(np.hypot(*np.mean(self.v, axis=0))) if len(self.v) >= 2 else None
+
+    def moved(self, d: np.ndarray) -> None:
+        self.v = [e - d for e in self.v]
+
+    def clear(self) -> None:
+        self.v = []
 
 
 def _measure(ctx: MotionContext, s: ScanResult) -> dict[int, tuple[float, float]]:
     ords = ctx.plan.ord_of
     return {ords[j]: p for j, p in s.neighbours.items() if j in ords and j != ctx.me}
+
+
+def loop_scan(ctx: MotionContext, valid, expected: dict, est: np.ndarray | None
+              ) -> Generator[object, object, ScanResult]:
+    """The scan of one loop: 24 frames, or (``loop_scan = "sector"`` and an estimate of the
+    way to the slot) the sectors of the expected neighbours, completed by the full scan
+    when it sees too few of them (module doc)."""
+    sc = ctx.sc
+    if sc.strategy.loop_scan == "sector" and est is not None:
+        exp = np.asarray(list(expected.values()), dtype=float).reshape(-1, 2) + est
+        d = np.hypot(exp[:, 0], exp[:, 1])
+        ok = (d > sc.camera.min_range_m + 0.3) & (d < SECTOR_RANGE * sc.camera.range_m)
+        pick = np.flatnonzero(ok)[np.argsort(d[ok])][:SECTOR_TARGETS]
+        aims = [heading_of(v) for v in exp[pick]]
+        if float(np.hypot(*est)) > eps_tr(sc):
+            aims.append(heading_of(est))
+        if len(pick):
+            h0 = ctx.compass()
+            hs = sector_headings(aims, sc.camera.hfov_deg, h0)
+            s = yield from scan(ctx.me, valid, h0, heads=hs)
+            ctx.frames += len(hs)
+            ctx.log.append(f"loop {ctx.loops}: sector scan of {len(hs)} frames "
+                           f"{[round(h) for h in hs]} from {h0:.0f}")
+            if len(_measure(ctx, s)) >= min(2, len(pick)):
+                return s
+            ctx.log.append(f"loop {ctx.loops}: sector scan saw {len(s.neighbours)}, full scan")
+    s = yield from scan(ctx.me, valid, ctx.compass())
+    ctx.frames += 24
+    return s
+
+
+def _blocked_slot(obst: np.ndarray, est: np.ndarray, r: float) -> bool:
+    """The estimated slot (``est`` from here) lies within ``2 r`` of an obstacle point."""
+    return bool(len(obst)) and float(np.min(np.hypot(*(obst - est).T))) < 2 * r
+
+
+def free_goal(points, est: np.ndarray, standoff: float) -> np.ndarray:
+    """How far the straight way to ``est`` stays ``standoff`` clear of every obstacle point:
+    the last such point of the segment (``est`` itself if the whole way is clear, here if
+    none is) — the best reachable spot when the slot is on or next to a rock (vectorised
+    over 65 samples of the segment)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    est = np.asarray(est, dtype=float)
+    if not len(p):
+        return est
+    cand = np.linspace(0.0, 1.0, 65)[:, None] * est
+    gap = np.min(np.hypot(cand[:, None, 0] - p[None, :, 0], cand[:, None, 1] - p[None, :, 1]),
+                 axis=1)
+    bad = np.flatnonzero(gap < min(standoff, 0.999 * gap[0]))  # already closer: no nearer
+    if not len(bad):
+        return est
+    return cand[bad[0] - 1] if bad[0] > 0 else np.zeros(2)
 
 
 def control_loop(ctx: MotionContext, phase: str) -> Proc:
@@ -173,37 +296,63 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
     update = ctx.algo.adwcc if phase == "adwcc" else ctx.algo.consensus
     expected = ctx.plan.expected(me)
     own_ord = ctx.plan.ord_of[me]
-    eps, d_e, link = eps_tr(sc), sc.pattern.d_e, sc.vehicle.width_m
+    eps, d_e, link, r = eps_tr(sc), sc.pattern.d_e, sc.vehicle.width_m, sc.vehicle.length_m
+    standoff = 0.5 * math.hypot(r, sc.vehicle.width_m) + CORRIDOR_MARGIN_M
     valid = set(ctx.plan.ord_of)
-    prog, e_hat = Progress(), None
+    prog, e_hat, fixes = Progress(2 * eps), None, Fixes()
+    est = ctx.slot - ctx.position()
+    loop_clear = min(sc.strategy.clearance_m, r)
+    cut = False  # the last move, aimed at a free goal, was cut short
     while ctx.loops < sc.strategy.max_loops:
         ctx.loops += 1
-        s = yield from scan(me, valid, ctx.compass())
+        s = yield from loop_scan(ctx, valid, expected, est)
         obst = obstacle_vectors(s.obstacles, link)
-        u = update(own_ord, _measure(ctx, s), expected, obst, e_hat, r=sc.vehicle.length_m,
+        u = update(own_ord, _measure(ctx, s), expected, obst, e_hat, r=r,
                    q=sc.strategy.q, c=sc.strategy.c, eps_tr=eps, stop_rule=sc.strategy.stop_rule,
                    beta_mode=sc.strategy.beta)
         step, err = np.asarray(u.step, dtype=float), float(np.hypot(*u.error))
+        blocked = False
         if not u.neighbours:  # nobody of the plan in view: dead reckoning towards the slot
             step = ctx.slot - ctx.position()
             err = float(np.hypot(*step))
+            est = step
             if err < eps:
                 ctx.log.append(f"loop {ctx.loops}: nobody in view, at the dead-reckoned slot")
                 return "arrived"
-        elif u.stop:
-            ctx.last_error = err
-            ctx.log.append(f"loop {ctx.loops}: stop, err {err:.3f} sees {list(u.neighbours)}")
-            return "arrived"
+        else:
+            est = np.asarray(u.error, dtype=float)
+            blocked = _blocked_slot(obst, est, r)
+            mean = fixes.add(est) if sc.strategy.stop_rule == "mean" else None
+            if u.stop or (mean is not None and mean < eps):
+                ctx.last_error = err if u.stop else mean
+                ctx.log.append(f"loop {ctx.loops}: stop, err {err:.3f} mean {mean} "
+                               f"sees {list(u.neighbours)}")
+                return "arrived"
+            if sc.strategy.step == "estimate" and err > FAR_EPS * eps:  # far: undamped
+                step = est + np.asarray(u.obstacle_push, dtype=float)
+            if blocked:  # aim at the best reachable spot instead (module doc)
+                goal = free_goal(s.obstacles, est, standoff)
+                # the slot, not the way to it: the free spot lies by the slot
+                blocked = bool(np.any(goal != est)) and \
+                    float(np.hypot(*(goal - est))) < 2 * r + standoff
+                step = goal if blocked else step
         ctx.last_error = err
         ctx.log.append(f"loop {ctx.loops}: sees {list(u.neighbours)} err {err:.3f} "
-                       f"step {float(np.hypot(*step)):.3f}")
+                       f"step {float(np.hypot(*step)):.3f}" + (" slot blocked" if blocked else ""))
         near = bool(len(obst)) and float(np.min(np.hypot(obst[:, 0], obst[:, 1]))) \
             < 2 * sc.strategy.clearance_m
-        if prog.observe(err, step, near):
+        stuck = prog.observe(err, step, near and not blocked and err > FAR_EPS * eps)
+        if blocked and (float(np.hypot(*step)) < eps or prog.since_best >= STUCK_LOOPS
+                        or cut):
+            ctx.slot_blocked = True
+            ctx.log.append(f"loop {ctx.loops}: stop by the obstacle, slot blocked")
+            return "arrived"
+        if stuck and not blocked:
             goal = step / max(np.hypot(*step), 1e-9) * max(err, float(np.hypot(*step)))
             yield from escape(ctx, s.obstacles, goal)
             prog.reset()
-            e_hat = None
+            fixes.clear()
+            e_hat, est = None, None
             continue
         n = float(np.hypot(*step))
         if n > d_e:
@@ -212,76 +361,43 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
             continue
         e_hat = step
         h = heading_of(step)
-        res = yield Move(n, h, hamper_watch(ctx, h, n))
+        res = yield Move(n, h, ctx.watch(h, n, loop_clear))
         if isinstance(res, MoveResult):
             prog.moved(res, n)
+            cut = blocked and prog.short_moves >= 1
+            fixes.moved(unit(h) * res.travelled_m)
+            if est is not None:
+                est = est - unit(h) * res.travelled_m
     ctx.gave_up = True
     ctx.log.append(f"gave up after {ctx.loops} loops")
     return "gave_up"
 
 
-def _tangent(obst: np.ndarray, side: int) -> np.ndarray | None:
-    if not len(obst):
-        return None
-    p = obst[int(np.argmin(np.hypot(obst[:, 0], obst[:, 1])))]
-    n = p / max(np.hypot(*p), 1e-9)
-    return side * np.array([-n[1], n[0]])
-
-
-def escape(ctx: MotionContext, obstacles, goal: np.ndarray) -> Generator[Request, object, bool]:
-    """Follow the obstacle boundary (see module doc); True if it left towards the goal."""
-    ctx.escapes += 1
-    sc = ctx.sc
-    obst = np.asarray(obstacles, dtype=float).reshape(-1, 2)
-    goal = np.asarray(goal, dtype=float)
-    t_ccw = _tangent(obst, +1)
-    if t_ccw is None:  # blocked by something unseen: sidestep at right angles to the goal
-        t_ccw = np.array([-goal[1], goal[0]])
-    side = 1 if float(t_ccw @ goal) >= float(-t_ccw @ goal) else -1
-    tangent = side * t_ccw
-    leg = max(0.5, min(1.0, sc.strategy.clearance_m))
-    half, tip = ctx.half_width, sc.vehicle.length_m / 2
-    travelled, budget = 0.0, ESCAPE_MAX_D * sc.pattern.d_e
-    for _ in range(ESCAPE_MAX_LEGS):
-        h = heading_of(tangent)
-        for _ in range(ESCAPE_TURN_TRIES):
-            yield Turn(h)
-            f = yield Snap()
-            pts = f.obstacles if isinstance(f, wire.CameraFrame) and f.ok else ()
-            obst = np.vstack([obst, np.asarray(pts, dtype=float).reshape(-1, 2)])
-            if not corridor_blocked(pts, h, leg + tip, half):
-                break
-            h = (h + side * ESCAPE_TURN_DEG) % 360.0
-        res = yield Move(leg, h, hamper_watch(ctx, h, leg))
-        moved = res.travelled_m if isinstance(res, MoveResult) else 0.0
-        travelled += moved
-        shift = unit(h) * moved
-        obst, goal = obst - shift, goal - shift
-        gh = heading_of(goal)
-        yield Turn(gh)
-        f = yield Snap()
-        if isinstance(f, wire.CameraFrame) and f.ok:
-            obst = np.vstack([obst, np.asarray(f.obstacles, dtype=float).reshape(-1, 2)])
-            look = min(float(np.hypot(*goal)) + tip, sc.camera.range_m)
-            if not corridor_blocked(f.obstacles, gh, look, half):
-                ctx.log.append(f"escape {ctx.escapes}: way to the goal clear after "
-                               f"{travelled:.1f} m")
-                return True
-        if travelled >= budget:
-            break
-        t = _tangent(obst, side)
-        if t is not None:
-            tangent = t
-    ctx.log.append("escape budget spent")
-    return False
+def transit_all_s(ctx: MotionContext) -> float:
+    """When every unhampered member should have ended its leg, from the plan (s after the
+    plan): the longest leg at ``SETTLE_SPEED`` of full speed plus a half turn and a margin."""
+    v = ctx.sc.vehicle
+    longest = max((d for d, _ in ctx.plan.legs.values()), default=0.0)
+    return longest / (SETTLE_SPEED * v.max_speed) + 180.0 / v.yaw_rate_deg_s + SETTLE_MARGIN_S
 
 
 def mission(ctx: MotionContext) -> Proc:
-    """From the plan to the end: hybrid = transit, then ADWCC if hampered; consensus =
-    consensus loops from the start."""
+    """From the plan to the end: hybrid = transit, then (detour and) ADWCC if hampered, and
+    with ``strategy.settle = "adwcc"`` ADWCC loops once the others should have arrived;
+    consensus = consensus loops from the start."""
     if ctx.sc.strategy.controller == "consensus":
         return (yield from control_loop(ctx, "consensus"))
+    t0 = yield Wait(0.0)
     out = yield from transit(ctx)
     if out == "arrived":
-        return out
+        if ctx.sc.strategy.settle != "adwcc":
+            return out
+        ctx.set_phase("adwcc")
+        now = yield Wait(0.0)
+        if t0 + transit_all_s(ctx) > now:
+            yield Wait(t0 + transit_all_s(ctx) - now)
+        return (yield from control_loop(ctx, "adwcc"))
+    if ctx.sc.strategy.hampered == "detour":
+        yield from detour(ctx)
+        ctx.set_phase("adwcc")
     return (yield from control_loop(ctx, "adwcc"))

@@ -10,6 +10,8 @@ stays sans-IO (it turns a request into ``SendCmd`` actions and waits for the mat
 * ``Snap()``      -> the :class:`shoal.wire.CameraFrame` of a ``Frame``
 * ``Move(d, h, watch)`` -> :class:`MoveResult`; while the ``Go`` runs the machine keeps
   requesting frames and calls ``watch(frame, travelled_m)``; True stops the move.
+* ``Wait(s)``     -> the sim time (float) once ``s`` seconds have passed (``Wait(0)`` is
+  answered at once: the procedures' clock, sim time, never a wall clock).
 """
 
 from __future__ import annotations
@@ -41,6 +43,11 @@ class Move:
 
 
 @dataclass(frozen=True, slots=True)
+class Wait:
+    seconds: float
+
+
+@dataclass(frozen=True, slots=True)
 class MoveResult:
     """``state``: the autopilot's final state (done, blocked, stopped) or ``timeout``;
     ``hampered``: the watch stopped the move."""
@@ -50,7 +57,7 @@ class MoveResult:
     hampered: bool
 
 
-Request = Turn | Snap | Move
+Request = Turn | Snap | Move | Wait
 
 
 def heading_of(v) -> float:

@@ -6,6 +6,9 @@ frame (``ok`` false) is retried up to ``retries`` times; a heading whose frames 
 skipped and counted.  Detections of the same neighbour in several frames (the 60-degree
 field of view overlaps four 15-degree steps) are merged into their mean: the neighbour
 table ``{j: p_ij}`` in the compass-aligned frame, as the paper's ``{p_ij}``.
+
+A *sector scan* (``strategy.loop_scan = "sector"``, ADWCC loops only) takes frames at the
+headings of :func:`sector_headings` instead: the fewest that cover given bearings.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from .primitives import Request, Snap, Turn
 
 STEP_DEG = 15.0
 FRAMES = 24
+SECTOR_MARGIN_DEG = 10.0  # a sector frame aims a target this far inside the field of view
 
 
 @dataclass(frozen=True)
@@ -57,12 +61,53 @@ def merge(frames: list[wire.CameraFrame], me: int, valid: Collection[int]) -> Sc
                       obstacles, len(frames))
 
 
-def scan(me: int, valid: Collection[int], current_deg: float, retries: int = 2
-         ) -> Generator[Request, object, ScanResult]:
-    """The scan procedure: yields Turn/Snap requests, returns the merged :class:`ScanResult`."""
+def sector_headings(bearings_deg, hfov_deg: float, current_deg: float,
+                    margin_deg: float = SECTOR_MARGIN_DEG) -> list[float]:
+    """The fewest headings whose field of view (``hfov - 2 margin``) covers every bearing,
+    in the order of one sweep from the current heading (the shorter way round).
+
+    Arc cover of points on a circle: greedy from each bearing as the first arc's right
+    (clockwise) edge, keep the smallest cover (optimal for the start that is a true edge).
+    """
+    b = np.sort(np.asarray(bearings_deg, dtype=float).reshape(-1) % 360.0)
+    if not len(b):
+        return []
+    w = max(1.0, hfov_deg - 2 * margin_deg)
+    best: list[float] | None = None
+    for s in range(len(b)):
+        rel = np.sort((b - b[s]) % 360.0)
+        cover, k = [], 0
+        while k < len(rel):
+            cover.append(rel[k] + w / 2)
+            k = int(np.searchsorted(rel, rel[k] + w, side="right"))
+        if best is None or len(cover) < len(best):
+            best = [(c + b[s]) % 360.0 for c in cover]
+    return sweep_order(best, current_deg)
+
+
+def _ang(a: float, b: float) -> float:
+    return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+def sweep_order(heads: list[float], current_deg: float) -> list[float]:
+    """Order headings for the least turning: the sweep never crosses the widest gap between
+    them; it starts at whichever end of the covered arc is nearer the current heading."""
+    h = sorted(x % 360.0 for x in heads)
+    if len(h) <= 1:
+        return h
+    gaps = [(h[(k + 1) % len(h)] - h[k]) % 360.0 for k in range(len(h))]
+    k = int(np.argmax(gaps))
+    arc = h[k + 1:] + h[:k + 1]  # counter-clockwise from the end of the widest gap
+    return arc if _ang(current_deg, arc[0]) <= _ang(current_deg, arc[-1]) else arc[::-1]
+
+
+def scan(me: int, valid: Collection[int], current_deg: float, retries: int = 2,
+         heads: list[float] | None = None) -> Generator[Request, object, ScanResult]:
+    """The scan procedure: yields Turn/Snap requests, returns the merged :class:`ScanResult`.
+    ``heads``: the headings to take frames at (default: the 24 of a full scan)."""
     good: list[wire.CameraFrame] = []
     missed = tries = 0
-    for h in headings(current_deg):
+    for h in (headings(current_deg) if heads is None else heads):
         yield Turn(h)
         for attempt in range(retries + 1):
             frame = yield Snap()
