@@ -14,6 +14,7 @@ SUBCOMMANDS = {
     "plan": ("shoal.launch.plan", "assign slots from initial positions (no swarm needed)"),
     "run": ("shoal.launch.run", "launch a swarm: router, world, one process per vehicle"),
     "report": ("shoal.launch.report", "re-render pictures and tables from a run directory"),
+    "sweep": ("shoal.launch.sweep", "a grid of runs (sizes, seeds, controllers, assignments)"),
     "router": ("shoal.world.router", "the zenoh router process (access control, no logic)"),
     "world": ("shoal.world.process", "the world process (physics, sensors, channel)"),
     "agent": ("shoal.agents.process", "one vehicle process"),

@@ -1,0 +1,432 @@
+"""``shoal sweep SCENARIO``: a grid of runs, resumable, with ``results.csv`` and figures.
+
+    shoal sweep paper-matlab-10 --count 6,10,21,55 --seeds 20 --controller hybrid,consensus \\
+        --assign tolc,tolc-uncross,hungarian --out DIR [--jobs J] [--inproc]
+
+Every grid point (N, seed, controller, assignment) is one ``shoal run`` subprocess (multi-
+process, or ``--inproc``), ``--jobs`` of them at a time, in ``DIR/runs/<run id>/`` (run id
+``n<N>-<controller>-<assignment>-s<seed>``) with its stdout / stderr in ``sweep.out`` /
+``sweep.err`` and the sweep's verdict in ``outcome.json``.  ``--count`` rescales the
+scenario to N vehicles at constant density (:mod:`shoal.launch.scaling`).
+
+* **Resumable**: a run whose ``summary.json`` is complete (parses, has the contract keys,
+  did not end interrupted) is skipped, and so is one recorded as failed in its
+  ``outcome.json`` unless ``--retry-failed``.  A second invocation of a finished sweep
+  starts nothing.
+* **A failed run is a row, not the end**: status ``failed`` (exit 1, a crash, ``--timeout``)
+  or ``bad_input`` (exit 2, e.g. no spawn satisfies Assumption 1 at this N) with the last
+  line of its stderr as ``error``; the sweep goes on.  Status ``converged`` (exit 0) and
+  ``not_converged`` (exit 3) are complete runs.
+* **Outputs**: ``DIR/sweep.json`` (the grid), ``DIR/results.csv`` (:mod:`.results`,
+  rewritten after every run), ``DIR/plots/*.png`` (:mod:`.plots`; ``shoal report DIR``
+  re-renders them).  A progress line with ETA is drawn on a terminal.
+
+Exit codes: 0 every run complete; 1 some runs failed (all were attempted); 2 bad input (the
+scenario, an override, the grid); 130 interrupted (running children stopped, finished rows
+kept).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from shoal import scenario as sc
+
+from . import results, scaling, scenarios
+
+EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+STATUS_OF_EXIT = {0: "converged", 3: "not_converged", 2: "bad_input"}
+COMPLETE_KEYS = ("converged", "end_reason", "metrics", "traffic", "vehicles")
+
+
+def add_arguments(p) -> None:
+    p.add_argument("scenario", metavar="SCENARIO", help="a scenario file or a shipped name")
+    p.add_argument("--out", required=True, metavar="DIR", help="sweep directory")
+    p.add_argument("--count", default=None, metavar="N1,N2,...",
+                   help="swarm sizes (rescaled random spawn at constant density)")
+    p.add_argument("--seeds", default="1", metavar="K | A-B | S1,S2",
+                   help="K seeds 1..K, a range A-B, or a list (default 1)")
+    p.add_argument("--controller", default=None, metavar="C1,C2",
+                   help=f"controllers ({', '.join(sc.CONTROLLERS)}; default: the scenario's)")
+    p.add_argument("--assign", default=None, metavar="A1,A2",
+                   help=f"assignments ({', '.join(sc.ASSIGNMENTS)}; default: the scenario's)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override a scenario key in every run (repeatable)")
+    p.add_argument("--jobs", type=int, default=1, metavar="J", help="runs at a time (default 1)")
+    p.add_argument("--inproc", action="store_true", help="in-process runs (shoal run --inproc)")
+    p.add_argument("--no-record", action="store_true",
+                   help="with --inproc: no run.mcap per run (saves disk on big sweeps)")
+    p.add_argument("--timeout", type=float, default=0.0, metavar="S",
+                   help="wall seconds per run before it is stopped and recorded failed "
+                        "(default: none)")
+    p.add_argument("--retry-failed", action="store_true", help="re-run runs recorded failed")
+    p.add_argument("--dry-run", action="store_true", help="print the grid and exit")
+    p.add_argument("--progress", choices=["auto", "always", "never"], default="auto")
+
+
+# ------------------------------------------------------------------------ the grid
+def parse_list(text: str | None, default: list[str]) -> list[str]:
+    if text is None:
+        return default
+    items = [x.strip() for x in text.split(",") if x.strip()]
+    if not items:
+        raise ValueError(f"empty list {text!r}")
+    return items
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``K`` -> 1..K; ``A-B`` -> A..B; ``S1,S2,...`` -> the list."""
+    t = text.strip()
+    try:
+        if "," in t:
+            return [int(x) for x in t.split(",") if x.strip()]
+        if "-" in t[1:]:
+            a, b = t.split("-", 1)
+            lo, hi = int(a), int(b)
+            if hi < lo:
+                raise ValueError
+            return list(range(lo, hi + 1))
+        k = int(t)
+    except ValueError:
+        raise ValueError(f"--seeds {text!r}: give K, A-B or S1,S2,...") from None
+    if k < 1:
+        raise ValueError(f"--seeds {text!r}: K must be >= 1")
+    return list(range(1, k + 1))
+
+
+@dataclass
+class Point:
+    """One grid point and what became of it."""
+
+    run_id: str
+    n: int
+    seed: int
+    controller: str
+    assignment: str
+    scenario: sc.Scenario | None = None
+    error: str | None = None       # a scenario that could not be built
+    status: str = "pending"
+    exit_code: int | None = None
+    wall_s: float | None = None
+    extra: dict = field(default_factory=dict)
+
+    def params(self, name: str) -> dict:
+        return {"run_id": self.run_id, "status": self.status, "exit_code": self.exit_code,
+                "error": self.error, "scenario": name, "N": self.n, "seed": self.seed,
+                "controller": self.controller, "assignment": self.assignment}
+
+
+def build_grid(args) -> tuple[sc.Scenario, list[Point]]:
+    """The base scenario and every grid point.  Raises ScenarioError / ValueError."""
+    base, _ = scenarios.load(args.scenario, args.set)
+    counts = [int(x) for x in parse_list(args.count, [str(base.swarm.count)])]
+    controllers = parse_list(args.controller, [base.strategy.controller])
+    assigns = parse_list(args.assign, [base.strategy.assignment])
+    for c in controllers:
+        if c not in sc.CONTROLLERS:
+            raise ValueError(f"--controller {c!r}: one of {', '.join(sc.CONTROLLERS)}")
+    for a in assigns:
+        if a not in sc.ASSIGNMENTS:
+            raise ValueError(f"--assign {a!r}: one of {', '.join(sc.ASSIGNMENTS)}")
+    seeds = parse_seeds(args.seeds)
+    points = []
+    for n in counts:
+        sized = scaling.scaled(base, n) if args.count is not None else base
+        for seed in seeds:
+            for c in controllers:
+                for a in assigns:
+                    d = sc.to_dict(sized)
+                    d["seed"] = seed
+                    d["strategy"] = {**d["strategy"], "controller": c, "assignment": a}
+                    points.append(Point(f"n{n}-{c}-{a}-s{seed}", n, seed, c, a,
+                                        scenario=sc.from_dict(d)))
+    return base, points
+
+
+# ------------------------------------------------------------------------ completion
+def complete_summary(path: Path) -> dict | None:
+    """The summary if ``path`` holds a complete one (see the module docstring), else None."""
+    try:
+        s = json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(s, dict) or any(k not in s for k in COMPLETE_KEYS):
+        return None
+    if str(s.get("end_reason", "")).startswith("interrupted"):
+        return None
+    return s
+
+
+def read_outcome(run_dir: Path) -> dict | None:
+    try:
+        o = json.loads((run_dir / "outcome.json").read_text())
+        return o if isinstance(o, dict) else None
+    except (OSError, ValueError):
+        return None
+
+
+def status_of(code: int | None, summary: dict | None) -> str:
+    if code in STATUS_OF_EXIT and (summary is not None or code == 2):
+        return STATUS_OF_EXIT[code]
+    return "failed"
+
+
+def last_line(path: Path) -> str | None:
+    try:
+        lines = [x for x in Path(path).read_text(errors="replace").splitlines() if x.strip()]
+    except OSError:
+        return None
+    return lines[-1][:300] if lines else None
+
+
+# ------------------------------------------------------------------------ running
+class Sweep:
+    def __init__(self, args, base: sc.Scenario, points: list[Point], out: Path):
+        self.args, self.base, self.points, self.out = args, base, points, out
+        self.rows: dict[str, dict] = {}
+        self.stop: str | None = None
+        self.running: dict[str, tuple[subprocess.Popen, Point, float]] = {}
+        tty = {"auto": sys.stdout.isatty(), "always": True, "never": False}[args.progress]
+        self.tty = tty
+        self.started = self.done_now = 0
+        self.t0 = time.monotonic()
+        self._width = 0
+
+    def run_dir(self, p: Point) -> Path:
+        return self.out / "runs" / p.run_id
+
+    def argv(self, p: Point) -> list[str]:
+        d = self.run_dir(p)
+        argv = [sys.executable, "-m", "shoal.launch.cli", "run", str(d / "input.json"),
+                "--out", str(d), "--progress", "never"]
+        if self.args.inproc:
+            argv.append("--inproc")
+            if self.args.no_record:
+                argv.append("--no-record")
+        return argv
+
+    # -- the record
+    def record(self, p: Point, summary: dict | None) -> None:
+        self.rows[p.run_id] = results.row(p.params(self.base.name), summary)
+
+    def write_results(self) -> None:
+        order = [p.run_id for p in self.points if p.run_id in self.rows]
+        results.write(self.out / "results.csv", [self.rows[k] for k in order])
+
+    def resume(self) -> list[Point]:
+        """Record what is already complete; return the points still to run."""
+        todo = []
+        for p in self.points:
+            d = self.run_dir(p)
+            s = complete_summary(d / "summary.json")
+            o = read_outcome(d)
+            if s is not None and (o is None or o.get("status") != "failed"):
+                p.exit_code = o.get("exit_code") if o else (0 if s.get("converged") else 3)
+                p.status = status_of(p.exit_code, s)
+                self.record(p, s)
+            elif o is not None and o.get("status") in ("failed", "bad_input") \
+                    and not self.args.retry_failed:
+                p.status, p.exit_code, p.error = o["status"], o.get("exit_code"), o.get("error")
+                self.record(p, s)
+            else:
+                todo.append(p)
+        return todo
+
+    def launch(self, p: Point) -> None:
+        d = self.run_dir(p)
+        d.mkdir(parents=True, exist_ok=True)
+        (d / "outcome.json").unlink(missing_ok=True)
+        (d / "input.json").write_text(json.dumps(sc.to_dict(p.scenario), indent=1) + "\n")
+        with open(d / "sweep.out", "wb") as so, open(d / "sweep.err", "wb") as se:
+            proc = subprocess.Popen(self.argv(p), stdout=so, stderr=se, stdin=subprocess.DEVNULL,
+                                    start_new_session=True)
+        self.running[p.run_id] = (proc, p, time.monotonic())
+        self.started += 1
+
+    def finish(self, p: Point, code: int | None, wall: float, timed_out: bool = False) -> None:
+        d = self.run_dir(p)
+        s = complete_summary(d / "summary.json")
+        p.exit_code, p.wall_s = code, wall
+        p.status = "failed" if timed_out else status_of(code, s)
+        if p.status in ("failed", "bad_input"):
+            p.error = (f"timed out after {self.args.timeout:g} s" if timed_out
+                       else last_line(d / "sweep.err") or f"exit code {code}")
+        (d / "outcome.json").write_text(json.dumps({
+            "status": p.status, "exit_code": code, "error": p.error, "wall_s": wall}) + "\n")
+        self.record(p, s)
+        self.done_now += 1
+        self.write_results()
+
+    def _kill(self, proc: subprocess.Popen, grace: float) -> None:
+        for sig, wait in ((signal.SIGTERM, grace), (signal.SIGKILL, 5.0)):
+            try:
+                os.killpg(proc.pid, sig)
+            except ProcessLookupError:
+                return
+            try:
+                proc.wait(wait)
+                return
+            except subprocess.TimeoutExpired:
+                continue
+
+    def poll(self) -> None:
+        now = time.monotonic()
+        for run_id, (proc, p, t0) in list(self.running.items()):
+            code = proc.poll()
+            timed_out = code is None and self.args.timeout > 0 and now - t0 > self.args.timeout
+            if timed_out:
+                self._kill(proc, 15.0)
+                code = proc.returncode
+            if code is not None:
+                del self.running[run_id]
+                self.finish(p, code, time.monotonic() - t0, timed_out)
+
+    def interrupt_all(self) -> None:
+        for proc, _, _ in self.running.values():
+            try:
+                os.killpg(proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+        for proc, _, _ in list(self.running.values()):
+            self._kill(proc, 20.0)
+        self.running.clear()
+
+    # -- progress
+    def line(self, total: int) -> str:
+        el = time.monotonic() - self.t0
+        eta = "-"
+        if self.done_now:
+            left = total - self.done_now
+            eta = _dur(el / self.done_now * left)
+        counts = {}
+        for r in self.rows.values():
+            counts[r["status"]] = counts.get(r["status"], 0) + 1
+        stat = " ".join(f"{k} {v}" for k, v in sorted(counts.items()))
+        return (f"[{self.done_now}/{total}] {_dur(el)} elapsed, ETA {eta}  {stat}  "
+                f"running: {', '.join(sorted(self.running))[:60]}")
+
+    def draw(self, total: int) -> None:
+        if self.tty:
+            text = self.line(total)
+            sys.stdout.write("\r" + text + " " * max(0, self._width - len(text)))
+            sys.stdout.flush()
+            self._width = len(text)
+
+    def go(self, todo: list[Point]) -> None:
+        queue = list(todo)
+        last = 0.0
+        while (queue or self.running) and not self.stop:
+            while queue and len(self.running) < max(1, self.args.jobs):
+                p = queue.pop(0)
+                if p.error:  # could not even be built: a bad_input row
+                    p.status = "bad_input"
+                    self.record(p, None)
+                    continue
+                self.launch(p)
+            self.poll()
+            now = time.monotonic()
+            if now - last > 1.0:
+                self.draw(len(todo))
+                last = now
+            time.sleep(0.05)
+        if self.stop:
+            self.interrupt_all()
+        if self.tty:
+            sys.stdout.write("\n")
+
+
+def _dur(s: float) -> str:
+    s = int(s)
+    return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
+
+
+def summarise(rows: list[dict]) -> str:
+    """A short table per (N, controller, assignment): converged/total, t_cvg, errors."""
+    import numpy as np
+
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((int(r["N"]), r["controller"], r["assignment"]), []).append(r)
+    lines = [f"{'N':>5} {'controller':<10} {'assign':<13} {'conv':>7} {'t_cvg med':>10} "
+             f"{'t_cvg/t_lb':>10} {'max d':>7} {'max phi':>7} {'failed':>6}"]
+    for (n, c, a), rs in sorted(groups.items()):
+        conv = [r for r in rs if r.get("converged") is True]
+        t = [r["t_cvg_s"] for r in conv if r.get("t_cvg_s") is not None]
+        q = [r["t_cvg_over_t_lb"] for r in conv if r.get("t_cvg_over_t_lb") is not None]
+        d = [r["metrics.max_rel_distance_error"] for r in rs
+             if r.get("metrics.max_rel_distance_error") is not None]
+        ph = [r["metrics.max_rel_angle_error"] for r in rs
+              if r.get("metrics.max_rel_angle_error") is not None]
+        fail = sum(r["status"] in ("failed", "bad_input") for r in rs)
+        lines.append(
+            f"{n:>5} {c:<10} {a:<13} {len(conv):>3}/{len(rs):<3} "
+            f"{(f'{np.median(t):.0f} s' if t else '-'):>10} "
+            f"{(f'{np.median(q):.1f}' if q else '-'):>10} "
+            f"{(f'{100 * max(d):.1f}%' if d else '-'):>7} "
+            f"{(f'{100 * max(ph):.1f}%' if ph else '-'):>7} {fail:>6}")
+    return "\n".join(lines)
+
+
+def main(args) -> int:
+    from shoal.spawn import SpawnError
+
+    try:
+        base, points = build_grid(args)
+    except (sc.ScenarioError, SpawnError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    out = Path(args.out)
+    if args.dry_run:
+        for p in points:
+            done = complete_summary(out / "runs" / p.run_id / "summary.json") is not None
+            print(f"{p.run_id}: {'complete' if done else 'to run'}")
+        print(f"{len(points)} runs, jobs {args.jobs}, {'in-process' if args.inproc else 'processes'}")
+        return EXIT_OK
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "sweep.json").write_text(json.dumps({
+        "scenario": base.name, "source": args.scenario, "count": args.count,
+        "seeds": args.seeds, "controller": args.controller, "assign": args.assign,
+        "set": args.set, "inproc": args.inproc, "runs": [p.run_id for p in points]},
+        indent=1) + "\n")
+    sweep = Sweep(args, base, points, out)
+    todo = sweep.resume()
+    print(f"{base.name}: {len(points)} runs, {len(points) - len(todo)} already complete, "
+          f"{len(todo)} to run ({args.jobs} at a time, "
+          f"{'in-process' if args.inproc else 'multi-process'}) -> {out}", flush=True)
+
+    def on_signal(signum, _frame):
+        sweep.stop = signal.Signals(signum).name
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        sweep.go(todo)
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        sweep.write_results()
+    rows = [sweep.rows[p.run_id] for p in points if p.run_id in sweep.rows]
+    try:
+        from . import plots
+
+        made = plots.render(out)
+        print(f"wrote {out / 'results.csv'} and {len(made)} figures in {out / 'plots'}")
+    except Exception as e:  # figures are a convenience; the CSV is the record
+        print(f"warning: no figures: {type(e).__name__}: {e}", file=sys.stderr)
+    print(summarise(rows))
+    if sweep.stop:
+        print(f"interrupted ({sweep.stop}); finished runs kept, rerun to resume",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    failed = [r["run_id"] for r in rows if r["status"] in ("failed", "bad_input")]
+    if failed:
+        print(f"{len(failed)} run(s) failed: {', '.join(failed[:10])}"
+              + (" ..." if len(failed) > 10 else ""), file=sys.stderr)
+        return EXIT_FAIL
+    return EXIT_OK
