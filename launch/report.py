@@ -189,14 +189,33 @@ def render_dir(directory: Path, video: bool = False) -> tuple[dict, RunState | N
 
 
 def add_arguments(p) -> None:
-    p.add_argument("dir", metavar="DIR", help="a run directory (holds summary.json, run.mcap)")
+    p.add_argument("dir", metavar="DIR",
+                   help="a run directory (summary.json, run.mcap) or a sweep directory "
+                        "(results.csv)")
     p.add_argument("--video", action="store_true", help="also write replay.mp4")
+
+
+def render_sweep(directory: Path) -> int:
+    """A sweep directory (holds results.csv): re-render its figures, print its table."""
+    from . import plots, results, sweep
+
+    try:
+        made = plots.render(directory)
+    except (ValueError, KeyError, OSError) as e:
+        print(f"error: cannot render {directory}: {e}", file=sys.stderr)
+        return 1
+    print(sweep.summarise(results.read(directory / "results.csv")))
+    print(f"wrote {len(made)} figures in {directory / 'plots'}")
+    return 0
 
 
 def main(args) -> int:
     directory = Path(args.dir)
+    if (directory / "results.csv").is_file() and not (directory / "summary.json").is_file():
+        return render_sweep(directory)
     if not (directory / "summary.json").is_file():
-        print(f"error: {directory} has no summary.json (not a run directory)", file=sys.stderr)
+        print(f"error: {directory} has no summary.json (not a run directory) and no "
+              f"results.csv (not a sweep directory)", file=sys.stderr)
         return 2
     try:
         summary, _ = render_dir(directory, video=args.video)
