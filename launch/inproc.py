@@ -128,7 +128,8 @@ class InprocRun:
             ns = int(round(self.world.t * 1e9))  # publish time = sim time: deterministic
             self.recorder.write(key, msg, ns)
 
-    def _to_state(self, key: str, msg) -> None:
+    def _bus(self, key: str, msg) -> None:
+        """A message that would cross the bus: the run state counts it, the recorder keeps it."""
         self.state.feed(key, msg)
         self._record(key, msg)
 
@@ -139,8 +140,6 @@ class InprocRun:
         if a.paused_until > self.world.t:
             a.held.append(msg)
             return
-        self._record(keys.agent(self.run_name, a.vid,
-                                "sense" if isinstance(msg, wire.Sense) else "rx"), msg)
         a.received += 1
         now = float(msg.t)
         event = SenseEvent(msg) if isinstance(msg, wire.Sense) else RxEvent(msg)
@@ -167,18 +166,18 @@ class InprocRun:
         w = self.world
         for act in actions:
             if isinstance(act, SendCmd):
-                self._record(a.cmd_key, act.cmd)
+                self._bus(a.cmd_key, act.cmd)
                 w.handle(a.vid, "cmd", wire.encode(act.cmd))
             elif isinstance(act, Transmit):
                 a.tx_seq += 1
                 tx = wire.Tx(src=a.vid, dst=act.dst, seq=a.tx_seq, t=now, payload=act.payload)
-                self._record(a.tx_key, tx)
+                self._bus(a.tx_key, tx)
                 w.handle(a.vid, "tx", wire.encode(tx))
             elif isinstance(act, Publish):
                 counters = dict(act.status.counters)
                 counters["adapter_received"] = a.received
                 st = msgspec.structs.replace(act.status, lag_ms=0.0, counters=counters)
-                self._to_state(a.status_key, st)
+                self._bus(a.status_key, st)
                 self._status_seen = True
             elif isinstance(act, SetTimer):
                 a.timers[act.name] = act.at
@@ -234,10 +233,9 @@ class InprocRun:
     # ------------------------------------------------------------------ the loop
     def step(self) -> None:
         for key, msg in self.world.step():
+            self._bus(key, msg)
             dst = getattr(msg, "dst", None)
-            if dst is None:
-                self._to_state(key, msg)
-            else:
+            if dst is not None:
                 self._deliver(self.adapters[int(dst)], msg)
         self._fire_timers()
         if self._faults or self._paused:
