@@ -308,6 +308,7 @@ def run_inproc(s: sc.Scenario, out, run: str | None = None,
     ``run.max_sim_s``); returns the summary dict with ``safety`` / ``liveness`` /
     ``accounting`` and ``crash`` (None, or the exception that escaped).  Deterministic:
     the benches' many seeds (bench/faults.py) and the tests of the world's fault kinds."""
+    import json
     from pathlib import Path
 
     from shoal import wire
@@ -352,4 +353,6 @@ def run_inproc(s: sc.Scenario, out, run: str | None = None,
                                    budget_s=budget_s))
     summary["crash"] = crash
     summary["process_faults"] = r.process_faults
+    (out / "world.json").write_text(json.dumps(wr, indent=1, default=sm._default) + "\n")
+    sm.write(out / "summary.json", summary)
     return summary
