@@ -15,7 +15,10 @@ One iteration (sim time t -> t + dt):
    Sense or Rx goes to its vehicle, ``Vehicle.handle(event, t)``, and that vehicle's
    actions are applied at once and in order — ``SendCmd`` and ``Transmit`` become the
    bytes of a ``Cmd`` / ``Tx`` handed to ``World.handle`` (the same decode path as the bus),
-   ``Publish`` a Status for the run state, ``SetTimer`` an entry in a timer heap;
+   ``Publish`` a Status for the run state, ``SetTimer`` an entry in a timer heap.  Every
+   message is encoded and decoded strictly, as on the bus: one that does not decode is
+   recorded as ``raw`` and a vehicle drops it and counts it (``adapter_drop_<kind>_<reason>``
+   in its Status counters), exactly as the agent process does;
 3. timers due by t fire in ``(deadline, vehicle id, name)`` order (a timer set while firing
    and already due fires in the same round);
 4. scheduled process faults (``kill``, ``restart``, ``pause``) due by t are applied.
@@ -24,9 +27,7 @@ Differences from the multi-process adapter (agents/process.py), on purpose: a ve
 commands reach the world before the next step (a perfectly fast agent: zero reaction lag in
 sim time); timers fire at step resolution (dt) with ``now`` = the world's t instead of at
 the next Sense; ``Status.lag_ms`` is 0 (the wall time each handle call took is measured
-separately and reported under ``reaction_lag_ms``, a wall-clock key).  Messages to the
-vehicles are handed over as the world's structs, not re-decoded: they never left the
-process.
+separately and reported under ``reaction_lag_ms``, a wall-clock key).
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ class Adapter:
     """One vehicle's in-process adapter: the Vehicle, its timers, its outbound numbering."""
 
     __slots__ = ("vid", "vehicle", "timers", "started", "tx_seq", "received", "alive",
-                 "paused_until", "held", "cmd_key", "tx_key", "status_key")
+                 "paused_until", "held", "cmd_key", "tx_key", "status_key", "drops")
 
     def __init__(self, vid: int, scenario: sc.Scenario, run: str):
         self.vid = vid
@@ -81,6 +82,7 @@ class Adapter:
         self.alive = True
         self.paused_until = -1.0
         self.held: list = []
+        self.drops: dict[str, int] = {}
         self.cmd_key = keys.agent(run, vid, "cmd")
         self.tx_key = keys.agent(run, vid, "tx")
         self.status_key = keys.agent(run, vid, "status")
@@ -119,28 +121,42 @@ class InprocRun:
         self.interrupted: str | None = None
         self._status_seen = False
         self._paused: set[int] = set()
+        #: world / vehicle messages that did not decode, by reason (recorded as raw)
+        self.invalid: dict[str, int] = {}
         for who in ["world", *(f"agent/{v}" for v in self.adapters)]:
             self.state.liveliness(keys.alive(run, who), True)
 
     # ------------------------------------------------------------------ bus stand-in
-    def _record(self, key: str, msg) -> None:
+    def _bus(self, key: str, msg) -> tuple[bytes, object | None, str]:
+        """A message crossing the bus: encoded, decoded strictly as every receiver does,
+        counted by the run state and recorded.  Returns (bytes, decoded message, "") or
+        (bytes, None, reason) when it does not decode: then it is recorded as ``raw``, as
+        the recorder does, and a vehicle drops it, as the agent does."""
+        data = wire.encode(msg)
+        ns = int(round(self.world.t * 1e9))  # publish time = sim time: deterministic
+        try:
+            got = wire.decode(data)
+        except wire.WireError as e:
+            self.invalid[e.reason] = self.invalid.get(e.reason, 0) + 1
+            if self.recorder is not None:
+                self.recorder.write_raw(key, data, e.reason, ns)
+            return data, None, e.reason
+        self.state.feed(key, got)
         if self.recorder is not None:
-            ns = int(round(self.world.t * 1e9))  # publish time = sim time: deterministic
-            self.recorder.write(key, msg, ns)
-
-    def _bus(self, key: str, msg) -> None:
-        """A message that would cross the bus: the run state counts it, the recorder keeps it."""
-        self.state.feed(key, msg)
-        self._record(key, msg)
+            self.recorder.write(key, got, ns)
+        return data, got, ""
 
     # ------------------------------------------------------------------ vehicles
-    def _deliver(self, a: Adapter, msg) -> None:
+    def _deliver(self, a: Adapter, msg, kind: str = "", reason: str = "") -> None:
         if not a.alive:
             return
         if a.paused_until > self.world.t:
-            a.held.append(msg)
+            a.held.append((msg, kind, reason))
             return
         a.received += 1
+        if msg is None:  # did not decode: dropped and counted, as the agent does
+            a.drops[f"{kind}_{reason}"] = a.drops.get(f"{kind}_{reason}", 0) + 1
+            return
         now = float(msg.t)
         event = SenseEvent(msg) if isinstance(msg, wire.Sense) else RxEvent(msg)
         t0 = self.clock()
@@ -166,15 +182,14 @@ class InprocRun:
         w = self.world
         for act in actions:
             if isinstance(act, SendCmd):
-                self._bus(a.cmd_key, act.cmd)
-                w.handle(a.vid, "cmd", wire.encode(act.cmd))
+                w.handle(a.vid, "cmd", self._bus(a.cmd_key, act.cmd)[0])
             elif isinstance(act, Transmit):
                 a.tx_seq += 1
                 tx = wire.Tx(src=a.vid, dst=act.dst, seq=a.tx_seq, t=now, payload=act.payload)
-                self._bus(a.tx_key, tx)
-                w.handle(a.vid, "tx", wire.encode(tx))
+                w.handle(a.vid, "tx", self._bus(a.tx_key, tx)[0])
             elif isinstance(act, Publish):
                 counters = dict(act.status.counters)
+                counters.update({f"adapter_drop_{k}"[:64]: v for k, v in a.drops.items()})
                 counters["adapter_received"] = a.received
                 st = msgspec.structs.replace(act.status, lag_ms=0.0, counters=counters)
                 self._bus(a.status_key, st)
@@ -227,16 +242,17 @@ class InprocRun:
             if a.paused_until <= t:  # SIGCONT: the queued messages, in order
                 self._paused.discard(vid)
                 held, a.held = a.held, []
-                for msg in held:
-                    self._deliver(a, msg)
+                for msg, kind, reason in held:
+                    self._deliver(a, msg, kind, reason)
 
     # ------------------------------------------------------------------ the loop
     def step(self) -> None:
         for key, msg in self.world.step():
-            self._bus(key, msg)
+            _, got, reason = self._bus(key, msg)
             dst = getattr(msg, "dst", None)
             if dst is not None:
-                self._deliver(self.adapters[int(dst)], msg)
+                kind = "sense" if isinstance(msg, wire.Sense) else "rx"
+                self._deliver(self.adapters[int(dst)], got, kind, reason)
         self._fire_timers()
         if self._faults or self._paused:
             self._process_faults()
@@ -268,6 +284,8 @@ class InprocRun:
                     progress(self)
         finally:
             self.wall_run = self.clock() - wall0
+            # the last sim time seen is the world's own (truth comes only every 1/truth_hz)
+            self.state.t = max(self.state.t, self.world.t)
 
     # ------------------------------------------------------------------ the record
     def world_report(self) -> dict:
@@ -276,7 +294,7 @@ class InprocRun:
         rep.update({"run": self.run_name, "sim_s": float(self.world.t),
                     "wall_s": self.wall_run, "rtf_target": self.s.run.rtf,
                     "rtf_achieved": self.world.t / self.wall_run if self.wall_run > 0 else 0.0,
-                    "stop_reason": "inproc", "mode": "inproc",
+                    "stop_reason": "inproc", "mode": "inproc", "bus_invalid": dict(self.invalid),
                     "process_faults": self.process_faults})
         return rep
 
