@@ -147,16 +147,24 @@ class InprocRun:
         return data, got, ""
 
     # ------------------------------------------------------------------ vehicles
-    def _deliver(self, a: Adapter, msg, kind: str = "", reason: str = "") -> None:
+    def _record(self, key: str, msg) -> None:
+        """Record ``msg`` on ``key`` without feeding the run state (for subclasses)."""
+        if self.recorder is not None:
+            self.recorder.write(key, msg, int(round(self.world.t * 1e9)))
+
+    def _undecodable(self, a: Adapter, kind: str, reason: str) -> None:
+        """A Sense / Rx for ``a`` that did not decode: dropped and counted, as the agent does."""
+        a.received += 1
+        a.drops[f"{kind}_{reason}"] = a.drops.get(f"{kind}_{reason}", 0) + 1
+
+    def _deliver(self, a: Adapter, msg) -> None:
+        """A decoded Sense / Rx to a live vehicle (held while it is paused)."""
         if not a.alive:
             return
         if a.paused_until > self.world.t:
-            a.held.append((msg, kind, reason))
+            a.held.append(msg)
             return
         a.received += 1
-        if msg is None:  # did not decode: dropped and counted, as the agent does
-            a.drops[f"{kind}_{reason}"] = a.drops.get(f"{kind}_{reason}", 0) + 1
-            return
         now = float(msg.t)
         event = SenseEvent(msg) if isinstance(msg, wire.Sense) else RxEvent(msg)
         t0 = self.clock()
@@ -242,17 +250,23 @@ class InprocRun:
             if a.paused_until <= t:  # SIGCONT: the queued messages, in order
                 self._paused.discard(vid)
                 held, a.held = a.held, []
-                for msg, kind, reason in held:
-                    self._deliver(a, msg, kind, reason)
+                for msg in held:
+                    self._deliver(a, msg)
 
     # ------------------------------------------------------------------ the loop
     def step(self) -> None:
         for key, msg in self.world.step():
             _, got, reason = self._bus(key, msg)
             dst = getattr(msg, "dst", None)
-            if dst is not None:
-                kind = "sense" if isinstance(msg, wire.Sense) else "rx"
-                self._deliver(self.adapters[int(dst)], got, kind, reason)
+            if dst is None:
+                continue
+            a = self.adapters[int(dst)]
+            if not a.alive:  # recorded above (the world publishes it), nobody reads it
+                continue
+            if got is None:
+                self._undecodable(a, "sense" if isinstance(msg, wire.Sense) else "rx", reason)
+            else:
+                self._deliver(a, got)
         self._fire_timers()
         if self._faults or self._paused:
             self._process_faults()
