@@ -398,6 +398,11 @@ def execute(args, s: sc.Scenario, out: Path, run: str) -> int:
             recorder={"messages": r.recorder.count, "raw": r.recorder.raw_count}
             if r.recorder else None,
             reaction_lag_ms=r.lag_stats(), mode="inproc")
+        from . import safety  # the same checks of the recording as a multi-process run
+
+        summary.update(safety.evaluate(s, out / "run.mcap", world_report,
+                                       t_complete=r.world.t if converged else None,
+                                       budget_s=getattr(args, "liveness_budget", None)))
         sm.write(out / "summary.json", summary)
         report.render_trajectories(summary, r.state, out / "trajectories.png")
         print(report.table(summary))
