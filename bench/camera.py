@@ -6,8 +6,10 @@ cost of a scan, and paper-blender-6 runs in both camera modes.
 
 * **fps** (one core: ``cv2.setNumThreads(1)``): camera 1 of the paper-blender-6 scene,
   spun through the 24 headings of a scan (its neighbours and a rock come into view), at
-  320x240 and 640x480: render alone, detect alone (ArUco + IPPE pose), the whole rendered
-  frame as ``RenderedCameras.take`` serves it, and the geometric camera's frame for scale.
+  320x240 and 640x480: a whole image rendered, ArUco + IPPE pose on a whole image, the
+  rendered frame as ``RenderedCameras.take`` serves it (only frames with a hull in the
+  picture are drawn, only the hulls' crop finished and searched), and the geometric
+  camera's frame for scale.
 * **accuracy**: one target hull at a known range from the camera, bearing uniform in
   +-23 deg, heading uniform; detection rate, range error (mean, sd, max |.|) and max
   |bearing error| per range, beside the geometric model's detection probability.
@@ -109,7 +111,7 @@ def accuracy(trials: int, seed: int = 0) -> None:
                 b = rng.uniform(-0.4, 0.4)
                 ph.pos[1] = (0.275 + r * math.cos(b), r * math.sin(b))
                 ph.angle[1] = rng.uniform(0, 2 * math.pi)
-                got = [x for x in scene.detector.detect(scene.image(0, rng)) if x.id == 2]
+                got = [x for x in scene.sight(0, rng)[0] if x.id == 2]
                 if got:
                     x = max(got, key=lambda q: q.side_px)
                     er.append(math.hypot(x.fwd, x.left) - math.hypot(*ph.pos[1]))

@@ -6,11 +6,13 @@ Every frame that vehicle's camera takes becomes one video frame (``cv2.VideoWrit
 ``mp4v``, at ``1 / frame_interval_s`` frames per second, i.e. the camera's own top rate, so
 a scan plays at about sim speed; transits, where no frame is taken, are skipped):
 
-* ``camera.mode = "rendered"``: the very image the detector saw, with the detected markers
-  outlined and labelled;
-* ``camera.mode = "geometric"``: the scene is rendered for the video only (its own stream
-  ("camera-video", id), so the run is bit for bit the run without video); the detections
-  in the frame are still the geometric model's.
+* ``camera.mode = "rendered"``: the frame the camera rendered, with the very pixels the
+  detector searched (the crop around the hulls) pasted in and the detected markers outlined
+  and labelled; the rest of the frame is finished with the video's own stream
+  ("camera-video", id), so filming a vehicle never changes its camera's draws;
+* ``camera.mode = "geometric"``: the scene is rendered for the video only (the same own
+  stream, so the run is bit for bit the run without video); the detections in the frame
+  are still the geometric model's.
 
 Over both: a box at each reported detection (the position the vehicle receives, projected
 back into the image), and the vehicle id, sim time and compass heading.  A dropped frame
@@ -47,12 +49,12 @@ class CameraVideo:
         self.vid, self.k, self.path = int(vid), index[int(vid)], Path(path)
         self.cams = world.cameras
         self.rendered = isinstance(self.cams, RenderedCameras)
+        self._rng = stream(world.s.seed, "camera-video", self.vid)
         if self.rendered:
-            self.cams.keep.add(self.k)
+            self.cams.keep[self.k] = self._rng
             self.scene = self.cams.scene
         else:
             self.scene = Scene(world.s, world.physics)
-            self._rng = stream(world.s.seed, "camera-video", self.vid)
         self._previous = self.cams.listener
         self.cams.listener = self.on_frame
         cfg = world.s.camera

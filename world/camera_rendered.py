@@ -9,6 +9,10 @@ vehicle's compass-aligned frame.  Per frame:
 1. dropout / blackout exactly as the geometric camera (``ok=False``, nothing rendered);
 2. the image (``world/render.py``): the scene as seen from the middle of the bow, at the
    hull's true heading, with every other hull within ``range_m`` carrying its marker;
+   A frame without a hull in the picture is not drawn; otherwise only the hulls' bounding
+   box (plus a margin wider than the detector's threshold window) is blurred, noised and
+   searched (:meth:`Scene.sight`), which gives the detector the same pixels at a fraction
+   of the cost;
 3. OpenCV's ArUco detector and IPPE pose (``world/fiducial.py``) on that image.  A marker
    whose id is not another vehicle of the swarm is dropped (counted as ``ghost_ids``); two
    markers of one id in a frame (a hull seen across a corner) give one detection, from the
@@ -44,6 +48,9 @@ from .physics import Physics
 
 #: a detection farther than this from the claimed vehicle's true centre is a misread (m)
 MISREAD_M = 1.0
+#: pixels around the hulls' bounding box that are drawn, finished and searched (more than
+#: the detector's largest threshold window, 23 px, over two, and the blur's reach)
+CROP_MARGIN = 16
 
 
 class Scene:
@@ -65,15 +72,42 @@ class Scene:
         th = float(self.ph.angle[k])
         return self.ph.pos[k] + self.ph.half[0] * np.array([math.cos(th), math.sin(th)]), th
 
-    def image(self, k: int, rng) -> np.ndarray:
-        """Camera k's grey image now (noise from ``rng``)."""
+    def _hulls(self, k: int, eye: np.ndarray):
         ph = self.ph
-        eye, th = self.eye(k)
         d = np.hypot(*(ph.pos - eye).T)
         near = np.flatnonzero(d <= self._reach)
         near = near[near != k]
-        hulls = render.hull_faces(ph.pos, ph.angle, ph.half, near) if len(near) else None
-        return self.renderer.render(eye, th, hulls, rng)
+        return render.hull_faces(ph.pos, ph.angle, ph.half, near) if len(near) else None
+
+    def image(self, k: int, rng) -> np.ndarray:
+        """Camera k's whole grey image now (noise from ``rng``)."""
+        eye, th = self.eye(k)
+        return self.renderer.render(eye, th, self._hulls(k, eye), rng)
+
+    def sight(self, k: int, rng, video_rng=None):
+        """What camera k's detector finds now: ``(sightings, image)``.
+
+        Only the part of the image where hulls can appear (their projected bounding box
+        plus :data:`CROP_MARGIN`) is drawn, blurred, noised and searched: the detector's
+        threshold and the blur are local, so the rest (water, rocks) could only cost time;
+        a frame without a hull in front of the camera is not drawn at all.  ``image`` is
+        None unless ``video_rng`` is given: then it is the whole frame, drawn again and
+        finished with that stream (a video never changes the camera's own draws), with the
+        crop the detector searched pasted in."""
+        eye, th = self.eye(k)
+        hulls = self._hulls(k, eye)
+        raw, view = self.renderer.draw_hulls(eye, th, hulls, CROP_MARGIN)
+        sightings, crop = [], None
+        if raw is not None:
+            crop = self.renderer.finish(raw, rng)
+            sightings = self.detector.detect(crop, view[:2])
+        if video_rng is None:
+            return sightings, None
+        full = self.renderer.render(eye, th, hulls, video_rng)
+        if crop is not None:
+            x0, y0, x1, y1 = view
+            full[y0:y1, x0:x1] = crop
+        return sightings, full
 
 
 class RenderedCameras(Cameras):
@@ -83,8 +117,8 @@ class RenderedCameras(Cameras):
         super().__init__(s, physics, rngs)
         self.scene = Scene(s, physics, look)
         self._id_index = {v: k for k, v in enumerate(physics.ids)}
-        #: hull indices whose last image and sightings are kept (the camera video)
-        self.keep: set[int] = set()
+        #: hull index -> the stream its kept whole image is finished with (the camera video)
+        self.keep: dict[int, np.random.Generator] = {}
         self.last: dict[int, tuple[np.ndarray, list[fiducial.Sighting]]] = {}
         self.ghost_ids = 0
         self.duplicates = 0
@@ -105,9 +139,8 @@ class RenderedCameras(Cameras):
                                             ok=False))
                 continue
             self.frames_ok += 1
-            img = self.scene.image(k, rng)
-            sightings = self.scene.detector.detect(img)
-            if k in self.keep:
+            sightings, img = self.scene.sight(k, rng, self.keep.get(k))
+            if img is not None:
                 self.last[k] = (img, sightings)
             compass = math.radians(compass_deg)
             neighbours = self._detections(k, rng, compass, sightings)

@@ -98,6 +98,8 @@ class MarkerDetector:
     def __init__(self, K: np.ndarray, max_id: int, side_m: float, centre_m: float,
                  eye_m: float, refine: bool = True):
         self.K = np.asarray(K, dtype=np.float64)
+        #: the full image's larger side (the principal point is the centre)
+        self.full_px = 2 * max(self.K[0, 2], self.K[1, 2])
         self.side = side_m
         self.centre_m = centre_m
         self.eye_m = eye_m
@@ -105,22 +107,39 @@ class MarkerDetector:
         if refine:
             params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
             params.relativeCornerRefinmentWinSize = REFINE_WINDOW
+        self.params = params
+        self._rates = (params.minMarkerPerimeterRate, params.maxMarkerPerimeterRate)
+        self._crop_px = self.full_px
         self.detector = cv2.aruco.ArucoDetector(dictionary_for(max_id), params)
         h = side_m / 2   # corner order of the detector: top-left, top-right, bottom-right, -left
         self.obj = np.array([[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0]], dtype=np.float64)
 
-    def detect(self, img: np.ndarray) -> list[Sighting]:
+    def detect(self, img: np.ndarray, origin=(0, 0)) -> list[Sighting]:
+        """Markers in ``img``, a crop of the full image whose top-left pixel is ``origin``
+        (x, y).  The detector's perimeter limits, which OpenCV takes relative to the image
+        size, are rescaled so that a crop accepts exactly the markers the full image would."""
+        self._scale_rates(max(img.shape))
         corners, ids, _ = self.detector.detectMarkers(img)
         if ids is None:
             return []
         out = []
+        shift = np.asarray(origin, dtype=np.float64)
         for c, i in zip(corners, ids.ravel().tolist(), strict=True):
-            pose = self.centre(c.reshape(4, 2))
+            quad = c.reshape(4, 2).astype(np.float64) + shift
+            pose = self.centre(quad)
             if pose is not None:
-                quad = c.reshape(4, 2).astype(np.float64)
                 side = float(np.mean(np.hypot(*(quad - np.roll(quad, -1, axis=0)).T)))
                 out.append(Sighting(int(i), pose[0], pose[1], side, quad))
         return out
+
+    def _scale_rates(self, crop_px: int) -> None:
+        if crop_px == self._crop_px:
+            return
+        k = self.full_px / crop_px
+        self.params.minMarkerPerimeterRate = self._rates[0] * k
+        self.params.maxMarkerPerimeterRate = self._rates[1] * k
+        self.detector.setDetectorParameters(self.params)
+        self._crop_px = crop_px
 
     def centre(self, quad: np.ndarray) -> tuple[float, float] | None:
         """(fwd, left) of the hull behind the marker with image corners ``quad``."""

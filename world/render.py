@@ -219,34 +219,69 @@ class Renderer:
     def render(self, eye, heading: float, dynamic: Faces | None, rng) -> np.ndarray:
         """A grey uint8 image of the camera at ``eye`` (the bow, world plane) looking along
         ``heading`` (rad), with the static scene plus ``dynamic`` faces (the other hulls)."""
+        faces, proj = self._visible(eye, heading, dynamic)
+        return self.finish(self._paint(faces, proj, (0, 0, self.look.width, self.look.height)),
+                           rng)
+
+    def draw_hulls(self, eye, heading: float, dynamic: Faces | None, margin: int):
+        """Only the part of the image where hulls can appear: their projected bounding box
+        (before occlusion) plus ``margin`` pixels, drawn noise-free with everything in front
+        of or behind them.  ``(float32 image, (x0, y0, x1, y1))``, or ``(None, None)`` when
+        no hull face is in front of the camera (then nothing is drawn at all)."""
+        faces, proj = self._visible(eye, heading, dynamic)
+        idx, u0, u1, z0, z1 = proj[:5]
+        hull = faces.kind[idx] == HULL
+        if not hull.any():
+            return None, None
+        zmin = np.minimum(z0[hull], z1[hull])
+        top = self.cy - self.f * faces.hi[idx[hull]] / zmin
+        bot = self.cy - self.f * faces.lo[idx[hull]] / zmin
+        W, H = self.look.width, self.look.height
+        view = (max(0, math.floor(u0[hull].min()) - margin),
+                max(0, math.floor(top.min()) - margin),
+                min(W, math.ceil(u1[hull].max()) + 1 + margin),
+                min(H, math.ceil(bot.max()) + 1 + margin))
+        if view[2] <= view[0] or view[3] <= view[1]:
+            return None, None
+        return self._paint(faces, proj, view), view
+
+    def _visible(self, eye, heading: float, dynamic: Faces | None):
         eye = np.asarray(eye, dtype=float)
         faces = self._in_reach(eye)
         if dynamic is not None and len(dynamic):
             faces = Faces.concat([faces, dynamic])
-        img = self.water.copy()
+        return faces, self.project(eye, heading, faces)
+
+    def _paint(self, faces: Faces, proj, view) -> np.ndarray:
+        """Painter's algorithm, far to near, with the per-pixel depth test, into the
+        ``view`` rectangle of the image (x0, y0, x1, y1; exclusive ends)."""
+        x0, y0, x1, y1 = view
+        img = self.water[y0:y1, x0:x1].copy()
         zpix = np.full(img.shape, np.inf, dtype=np.float32)
-        idx, u0, u1, z0, z1, s0, s1 = self.project(eye, heading, faces)
-        for m in np.argsort(-np.maximum(z0, z1), kind="stable"):   # painter's: far to near
-            self._draw(img, zpix, faces, int(idx[m]), u0[m], u1[m], z0[m], z1[m], s0[m], s1[m])
-        return self.finish(img, rng)
+        idx, u0, u1, z0, z1, s0, s1 = proj
+        for m in np.argsort(-np.maximum(z0, z1), kind="stable"):
+            self._draw(img, zpix, view, faces, int(idx[m]), u0[m], u1[m], z0[m], z1[m], s0[m],
+                       s1[m])
+        return img
 
     def finish(self, img: np.ndarray, rng) -> np.ndarray:
-        """Blur, sensor noise (from ``rng``), 8 bits."""
+        """Blur, sensor noise (from ``rng``), 8 bits, of a whole image or a crop of one."""
         look = self.look
-        if look.blur_px > 0:
-            img = cv2.GaussianBlur(img, (0, 0), look.blur_px)
+        img = cv2.GaussianBlur(img, (0, 0), look.blur_px) if look.blur_px > 0 else img.copy()
         if look.noise_grey > 0:
             # cv2.randn is 3x faster than numpy's normals; it is seeded from the camera's
             # own stream each frame, so the image stays a function of (scenario, seed)
+            noise = self._noise if img.shape == self._noise.shape else np.empty_like(img)
             cv2.setRNGSeed(int(rng.integers(2**31 - 1)))
-            cv2.randn(self._noise, 0.0, look.noise_grey)
-            img += self._noise
+            cv2.randn(noise, 0.0, look.noise_grey)
+            img += noise
         return cv2.convertScaleAbs(img)     # rounds and saturates to 0..255
 
-    def _draw(self, img, zpix, faces: Faces, i, u0, u1, z0, z1, s0, s1) -> None:
+    def _draw(self, img, zpix, view, faces: Faces, i, u0, u1, z0, z1, s0, s1) -> None:
+        """Draw face i into ``img`` / ``zpix``, which hold the ``view`` rectangle."""
         look = self.look
-        W, H = look.width, look.height
-        c0, c1 = max(0, math.ceil(u0)), min(W - 1, math.floor(u1))
+        x0, y0, x1, y1 = view
+        c0, c1 = max(x0, math.ceil(u0)), min(x1 - 1, math.floor(u1))
         if c1 < c0:
             return
         cols = self._cols[c0:c1 + 1]
@@ -259,16 +294,16 @@ class Renderer:
             return
         top = self.cy - self.f * faces.hi[i] * invz
         bot = self.cy - self.f * faces.lo[i] * invz
-        r0, r1 = max(0, math.ceil(top.min())), min(H - 1, math.floor(bot.max()))
+        r0, r1 = max(y0, math.ceil(top.min())), min(y1 - 1, math.floor(bot.max()))
         if r1 < r0:
             return
         rows = self._rows[r0:r1 + 1]
         zf = z.astype(np.float32)
-        roi_z = zpix[r0:r1 + 1, c0:c1 + 1]
+        roi_z = zpix[r0 - y0:r1 + 1 - y0, c0 - x0:c1 + 1 - x0]
         mask = (rows >= top) & (rows <= bot) & (zf < roi_z) & inside
         if not mask.any():
             return
-        roi = img[r0:r1 + 1, c0:c1 + 1]
+        roi = img[r0 - y0:r1 + 1 - y0, c0 - x0:c1 + 1 - x0]
         surface = self._surface(faces, i, (u0, u1), (z0, z1), (s0, s1), (c0, r0),
                                 roi.shape)
         a = np.exp(-rng_h / look.visibility_m).astype(np.float32)

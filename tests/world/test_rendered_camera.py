@@ -141,10 +141,13 @@ def test_rendered_and_geometric_detections_agree_in_the_mean(seed):
     geo, ren = random_scene(seed, "geometric"), random_scene(seed, "rendered")
     assert np.array_equal(geo.physics.pos, ren.physics.pos)      # the same scene
     g, r = per_pair_means(geo, 30), per_pair_means(ren, 12)
-    # every pair the rendered camera sees is one the geometric camera sees (no ghosts) ...
-    assert set(r) <= set(g)
-    # ... and it sees nearly all the geometric ones that are well inside the image and range
+    # every pair the rendered camera sees is one the geometric camera sees (no ghosts), or
+    # one whose centre is just beyond the range while its near side is within it ...
     ids = geo.physics.ids
+    for a, b in set(r) - set(g):
+        optical = eye_range(geo, a, b)
+        assert geo.s.camera.range_m < optical <= geo.s.camera.range_m + 0.36, (a, b, optical)
+    # ... and it sees nearly all the geometric ones that are well inside the image and range
     inner = []
     for (a, b) in g:
         d, brg = rel_truth(geo, ids.index(a), ids.index(b))
@@ -158,6 +161,15 @@ def test_rendered_and_geometric_detections_agree_in_the_mean(seed):
         # the means agree within the geometric noise's mean over 30 draws (+-0.35 m uniform:
         # sd of the mean 0.04 m) and the detector's small range bias (docs/camera.md)
         assert gap <= 0.1 + 0.02 * dist, (p, g[p], r[p])
+
+
+def eye_range(w, a, b):
+    """Range from vehicle a's camera (middle of the bow) to vehicle b's centre."""
+    ph = w.physics
+    k, j = ph.ids.index(a), ph.ids.index(b)
+    th = ph.angle[k]
+    eye = ph.pos[k] + ph.half[0] * np.array([math.cos(th), math.sin(th)])
+    return float(np.hypot(*(ph.pos[j] - eye)))
 
 
 def fov_corners_in_view(w, k, j):
