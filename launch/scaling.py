@@ -75,3 +75,22 @@ def _fault_fits(f: dict, n: int) -> bool:
     named = ([f["vehicle"]] if f.get("vehicle") is not None else []) + \
         [v for g in (f.get("groups") or ()) for v in g]
     return all(v <= n for v in named)
+
+
+def random_obstacles(s: sc.Scenario, k: int, radius: tuple[float, float] = (0.3, 0.4)
+                     ) -> sc.Scenario:
+    """The scenario with its obstacles replaced by ``k`` random circles (paper Fig. 7:
+    "different initial distributions and obstacles"): centres uniform in the spawn region
+    (:func:`base_area`), radii uniform in ``radius``, drawn from the stream
+    ``shoal.rng.stream(seed, "obstacles")`` so every seed has its own rocks.  The spawn
+    then keeps every hull clear of them (``shoal.spawn``)."""
+    from shoal.rng import stream
+
+    (cx, cy), (hx, hy), _ = base_area(s)
+    rng = stream(s.seed, "obstacles")
+    xy = rng.uniform([cx - hx, cy - hy], [cx + hx, cy + hy], size=(k, 2))
+    r = rng.uniform(radius[0], radius[1], size=k)
+    d = sc.to_dict(s)
+    d["obstacles"] = [{"circle": {"center": [float(x), float(y)], "radius": float(q)}}
+                      for (x, y), q in zip(xy, r, strict=True)]
+    return sc.from_dict(d)

@@ -7,7 +7,8 @@ Every grid point (N, seed, controller, assignment) is one ``shoal run`` subproce
 process, or ``--inproc``), ``--jobs`` of them at a time, in ``DIR/runs/<run id>/`` (run id
 ``n<N>-<controller>-<assignment>-s<seed>``) with its stdout / stderr in ``sweep.out`` /
 ``sweep.err`` and the sweep's verdict in ``outcome.json``.  ``--count`` rescales the
-scenario to N vehicles at constant density (:mod:`shoal.launch.scaling`).
+scenario to N vehicles at constant density (:mod:`shoal.launch.scaling`); ``--obstacles K``
+replaces its rocks by K random ones per seed (the paper's Fig. 7 protocol).
 
 * **Resumable**: a run whose ``summary.json`` is complete (parses, has the contract keys,
   did not end interrupted) is skipped, and so is one recorded as failed in its
@@ -59,6 +60,8 @@ def add_arguments(p) -> None:
                    help=f"assignments ({', '.join(sc.ASSIGNMENTS)}; default: the scenario's)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a scenario key in every run (repeatable)")
+    p.add_argument("--obstacles", type=int, default=None, metavar="K",
+                   help="replace the obstacles by K random rocks per seed (paper Fig. 7)")
     p.add_argument("--jobs", type=int, default=1, metavar="J", help="runs at a time (default 1)")
     p.add_argument("--inproc", action="store_true", help="in-process runs (shoal run --inproc)")
     p.add_argument("--no-record", action="store_true",
@@ -145,8 +148,11 @@ def build_grid(args) -> tuple[sc.Scenario, list[Point]]:
                     d = sc.to_dict(sized)
                     d["seed"] = seed
                     d["strategy"] = {**d["strategy"], "controller": c, "assignment": a}
+                    point = sc.from_dict(d)
+                    if args.obstacles is not None:
+                        point = scaling.random_obstacles(point, args.obstacles)
                     points.append(Point(f"n{n}-{c}-{a}-s{seed}", n, seed, c, a,
-                                        scenario=sc.from_dict(d)))
+                                        scenario=point))
     return base, points
 
 
@@ -393,7 +399,7 @@ def main(args) -> int:
     (out / "sweep.json").write_text(json.dumps({
         "scenario": base.name, "source": args.scenario, "count": args.count,
         "seeds": args.seeds, "controller": args.controller, "assign": args.assign,
-        "set": args.set, "inproc": args.inproc, "runs": [p.run_id for p in points]},
+        "set": args.set, "inproc": args.inproc, "obstacles": args.obstacles, "runs": [p.run_id for p in points]},
         indent=1) + "\n")
     sweep = Sweep(args, base, points, out)
     todo = sweep.resume()

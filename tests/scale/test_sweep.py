@@ -156,3 +156,15 @@ def test_seed_lists():
     for bad in ("0", "x", "7-5", ""):
         with pytest.raises(ValueError):
             sweep.parse_seeds(bad)
+
+
+def test_random_obstacles_differ_per_seed_and_stay_in_the_spawn_region():
+    base, _ = scenarios.load("paper-matlab-10")
+    a = scaling.random_obstacles(base, 5)
+    b = scaling.random_obstacles(sc.from_dict({**sc.to_dict(base), "seed": 8}), 5)
+    assert len(a.obstacles) == 5 and a.obstacles != b.obstacles
+    assert a.obstacles == scaling.random_obstacles(base, 5).obstacles  # seeded
+    (x0, y0), (x1, y1) = base.swarm.spawn.area
+    for o in a.obstacles:
+        assert x0 <= o.circle.center[0] <= x1 and y0 <= o.circle.center[1] <= y1
+        assert 0.3 <= o.circle.radius <= 0.4
