@@ -16,7 +16,8 @@ edge instead of trusting one path.  docs/frame.md records the readings.
   factorised once per solve (``scipy.sparse.linalg.splu``).
 * ``robust=True`` runs iteratively re-weighted least squares with a Huber weight on the
   residual *norm* of each edge (an edge is one measurement: a misread id corrupts both
-  coordinates at once).  The Huber threshold is ``huber_k`` times a robust scale of the
+  coordinates at once), floored at ``W_MIN`` so the factor never turns singular.  The
+  Huber threshold is ``huber_k`` times a robust scale of the
   current edge residuals (their median, i.e. in metres, tied to the data) unless
   ``f_scale`` fixes it.
 * Edges are directed (camera sightings) but one edge fixes a relative position, so the
@@ -42,6 +43,11 @@ Table = Mapping[VehicleId, Sequence[tuple[VehicleId, float, float]]]
 HUBER_K = 2.0
 _IRLS_MAX = 200
 _IRLS_TOL = 1e-9
+#: smallest IRLS weight: a redescending (Cauchy) weight of a gross edge underflows towards 0,
+#: and when such edges are all that join two parts of the graph the normal matrix becomes
+#: numerically singular (splu: "Factor is exactly singular"); 1e-8 keeps every edge of the
+#: connected graph in the factor while its pull stays negligible
+W_MIN = 1e-8
 
 
 class DisconnectedError(ValueError):
@@ -129,12 +135,12 @@ def _threshold(r: np.ndarray, f_scale: float | None, floor: float) -> float:
 
 def _huber(r: np.ndarray, thr: float) -> np.ndarray:
     """Huber weight of an edge residual norm: 1 inside the threshold, thr / r beyond."""
-    return thr / np.maximum(r, thr)
+    return np.maximum(thr / np.maximum(r, thr), W_MIN)
 
 
 def _cauchy(r: np.ndarray, thr: float) -> np.ndarray:
     """Cauchy (redescending) weight ``1 / (1 + (r / thr)^2)``: a gross edge stops pulling."""
-    return 1.0 / (1.0 + (r / thr) ** 2)
+    return np.maximum(1.0 / (1.0 + (r / thr) ** 2), W_MIN)
 
 
 def _irls(n: int, anchor: int, src: np.ndarray, dst: np.ndarray, z: np.ndarray,

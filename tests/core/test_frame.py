@@ -227,3 +227,40 @@ def test_misread_onto_an_unknown_id_is_a_harmless_leaf():
     sol = frame.solve(t2, members=list(truth))
     assert _max_shift(sol, ref, truth) < 1e-9 and sol.residuals[(min(t2), 99)] < 1e-9
     assert sol.positions[99] == pytest.approx(np.add(sol.positions[min(t2)], (3.0, -2.0)))
+
+
+@pytest.mark.parametrize("n,spacing,both", [(6, 5.0, True), (6, 3.5, False), (7, 2.5, True),
+                                            (12, 1.0, True)])
+def test_robust_solve_of_a_noise_free_line(n, spacing, both):
+    """Vehicles on a line (a tree: every edge a bridge), exact tables: the robust solve is
+    the plain one and exact (it used to be reported raising a singular factor)."""
+    truth = {VehicleId(v): np.array([spacing * (v - 1), 0.5 * (v % 2)]) for v in range(1, n + 1)}
+    edges = [(VehicleId(i), VehicleId(j)) for i in range(1, n + 1) for j in range(1, n + 1)
+             if abs(i - j) == 1 and (both or i < j)]
+    t = tables_of(truth, edges)
+    a, b = frame.solve(t), frame.solve(t, robust=True, members=list(truth))
+    assert error_rms(b, truth) < 1e-9 and _max_shift(a, b, truth) < 1e-9
+
+
+@pytest.mark.parametrize("gross", [1e2, 1e4, 1e8])
+def test_gross_contradiction_on_the_only_link_does_not_break_the_factor(gross):
+    """Two rigid clusters joined only by two contradictory sightings (one a gross misread):
+    the redescending weights of both would vanish and split the graph numerically (splu:
+    'Factor is exactly singular'); with the weight floor the solve stays finite, keeps each
+    cluster exact, and splits the difference between the two sightings."""
+    a = {1: (0.0, 0.0), 2: (3.0, 0.0), 3: (0.0, 3.0), 4: (3.0, 3.0)}
+    b = {5: (10.0, 0.0), 6: (13.0, 0.0), 7: (10.0, 3.0), 8: (13.0, 3.0)}
+    truth = {VehicleId(k): np.array(v) for k, v in {**a, **b}.items()}
+    edges = [(VehicleId(i), VehicleId(j)) for g in (a, b) for i in g for j in g if i != j]
+    t = tables_of(truth, edges)
+    t[VehicleId(4)].append((VehicleId(5), 7.0, -3.0))
+    t[VehicleId(5)].append((VehicleId(4), -7.0 + gross, 3.0))
+    sol = frame.solve(t, robust=True)
+    p = {k: np.array(v) for k, v in sol.positions.items()}
+    assert all(np.all(np.isfinite(v)) for v in p.values())
+    for g in (a, b):
+        for i in g:
+            for j in g:
+                assert np.allclose(p[j] - p[i], truth[j] - truth[i], atol=1e-6)
+    # the two sightings say p5 - p4 = (7, -3) and (7 - gross, -3): the mean of them
+    assert np.allclose(p[5] - p[4], (7.0 - gross / 2, -3.0), rtol=1e-6, atol=1e-3)
