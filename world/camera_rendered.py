@@ -66,23 +66,33 @@ class Scene:
         self.detector = fiducial.MarkerDetector(
             self.renderer.K, max(physics.ids), side, centre_m=(length + width) / 4,
             eye_m=physics.half[0])
-        self._reach = self.look.far_m + math.hypot(*physics.half)
+        self._hull_r = math.hypot(*physics.half)
+        self._reach = self.look.far_m + self._hull_r
+        half_fov = math.radians(self.look.hfov_deg) / 2
+        self._cos_half, self._sin_half = math.cos(half_fov), math.sin(half_fov)
 
     def eye(self, k: int) -> tuple[np.ndarray, float]:
         th = float(self.ph.angle[k])
         return self.ph.pos[k] + self.ph.half[0] * np.array([math.cos(th), math.sin(th)]), th
 
-    def _hulls(self, k: int, eye: np.ndarray):
+    def _hulls(self, k: int, eye: np.ndarray, th: float):
+        """Faces of the other hulls that can be in the picture: within reach and not wholly
+        outside the field-of-view wedge (a hull-radius margin keeps the test conservative)."""
         ph = self.ph
-        d = np.hypot(*(ph.pos - eye).T)
-        near = np.flatnonzero(d <= self._reach)
-        near = near[near != k]
-        return render.hull_faces(ph.pos, ph.angle, ph.half, near) if len(near) else None
+        rel = ph.pos - eye
+        c, s = math.cos(th), math.sin(th)
+        fwd = rel[:, 0] * c + rel[:, 1] * s
+        out = np.abs(rel[:, 0] * s - rel[:, 1] * c) * self._cos_half - fwd * self._sin_half
+        near = (np.hypot(rel[:, 0], rel[:, 1]) <= self._reach) & (fwd > -self._hull_r) \
+            & (out <= self._hull_r)
+        near[k] = False
+        idx = np.flatnonzero(near)
+        return render.hull_faces(ph.pos, ph.angle, ph.half, idx) if len(idx) else None
 
     def image(self, k: int, rng) -> np.ndarray:
         """Camera k's whole grey image now (noise from ``rng``)."""
         eye, th = self.eye(k)
-        return self.renderer.render(eye, th, self._hulls(k, eye), rng)
+        return self.renderer.render(eye, th, self._hulls(k, eye, th), rng)
 
     def sight(self, k: int, rng, video_rng=None):
         """What camera k's detector finds now: ``(sightings, image)``.
@@ -95,7 +105,7 @@ class Scene:
         finished with that stream (a video never changes the camera's own draws), with the
         crop the detector searched pasted in."""
         eye, th = self.eye(k)
-        hulls = self._hulls(k, eye)
+        hulls = self._hulls(k, eye, th)
         raw, view = self.renderer.draw_hulls(eye, th, hulls, CROP_MARGIN)
         sightings, crop = [], None
         if raw is not None:
