@@ -45,6 +45,7 @@ WALL_LO, WALL_HI = -3.0, 2.0
 #: visibility (attenuation length) = range_m / VISIBILITY_DIV: contrast exp(-2.3) = 10 % at
 #: the range, where the detector then finds about half the markers at 640 x 480 (docs/camera.md)
 VISIBILITY_DIV = 2.3
+_ZERO3 = np.zeros(3)
 #: surface kinds
 HULL, ROCK, WALL = 0, 1, 2
 
@@ -209,8 +210,11 @@ class Renderer:
         s1 = np.where(hi, t, s1)
         x1 = np.where(hi, x0 + t * (x1 - x0), x1)     # only one end can be behind
         z1 = np.where(hi, near, z1)
-        u0 = self.cx + self.f * x0 / z0
-        u1 = self.cx + self.f * x1 / z1
+        ends = np.zeros((2 * len(idx), 1, 3))        # the pinhole K, as the geometric camera
+        ends[0::2, 0, 0], ends[0::2, 0, 2] = x0, z0
+        ends[1::2, 0, 0], ends[1::2, 0, 2] = x1, z1
+        uv, _ = cv2.projectPoints(ends, _ZERO3, _ZERO3, self.K, None)
+        u0, u1 = uv[0::2, 0, 0], uv[1::2, 0, 0]
         vis = (np.maximum(u0, u1) >= 0) & (np.minimum(u0, u1) <= self.look.width - 1) \
             & (u1 > u0)
         return idx[vis], u0[vis], u1[vis], z0[vis], z1[vis], s0[vis], s1[vis]
