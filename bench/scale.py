@@ -9,7 +9,9 @@ N a scenario (6 paper-blender-6, 10 paper-matlab-10, 21 swarm-21, 55 swarm-55, o
 swarm-55 rescaled with :func:`shoal.launch.scaling.scaled`) at its target real-time factor
 (``--rtf`` overrides; targets 50x up to 10 vehicles, 5x for 55, in between 20x / 10x) and
 ``--max-sim`` s of sim time.  Columns: achieved rtf (sim s / wall s between start and
-stop, summary.json), wall s of the whole command, vehicle-process RSS (VmRSS from
+stop) twice: as the world achieved it (world.json: its own sim seconds over its own wall
+seconds) and as the launcher saw it (summary.json: the last sim time its recorder had
+received; lower when the recorder falls behind the bus), wall s of the whole command, vehicle-process RSS (VmRSS from
 /proc/<pid>/status, sampled every 0.5 s: mean over vehicles of each one's peak, and the
 largest; and the proportional set size PSS from smaps_rollup, which shares the library pages
 among the processes that map them: the memory one more vehicle really costs), the world's peak RSS, total CPU s (launcher + children, summary.json cpu_s) and
@@ -99,13 +101,18 @@ def multi(n: int, rtf: float, max_sim: float, out: Path) -> dict:
         s = json.loads((out / "summary.json").read_text())
     except (OSError, ValueError):
         s = {}
+    try:
+        w = json.loads((out / "world.json").read_text())
+    except (OSError, ValueError):
+        w = {}
     agents = [v for pid, v in peaks.items() if names[pid].startswith("agent-")]
     agents_pss = [v for pid, v in pss.items() if names[pid].startswith("agent-")]
     world = [v for pid, v in peaks.items() if names[pid] == "world"]
     cpu = s.get("cpu_s") or {}
     cpu_total = (cpu.get("launcher") or 0.0) + (cpu.get("children") or 0.0)
     t_end = s.get("t_end_s") or 0.0
-    return {"N": n, "rtf_target": rtf, "rtf": s.get("rtf_achieved"), "wall_s": wall,
+    return {"N": n, "rtf_target": rtf, "rtf": s.get("rtf_achieved"),
+            "rtf_world": w.get("rtf_achieved"), "sim_world": w.get("sim_s"), "wall_s": wall,
             "rss_vehicle_mean": sum(agents) / len(agents) if agents else None,
             "rss_vehicle_max": max(agents) if agents else None,
             "pss_vehicle_mean": sum(agents_pss) / len(agents_pss) if agents_pss else None,
@@ -191,8 +198,9 @@ def main() -> int:
         for n in args.multi:
             rtf = args.rtf or TARGET_RTF.get(n, 10.0)
             r = multi(n, rtf, args.max_sim, Path(args.out) / f"multi-{n}")
-            rows.append([str(n), fmt(r["rtf_target"], "{:.0f}x"), fmt(r["rtf"], "{:.1f}x"),
-                         fmt(r["wall_s"]), fmt(r["sim_s"]), fmt(r["rss_vehicle_mean"]),
+            rows.append([str(n), fmt(r["rtf_target"], "{:.0f}x"), fmt(r["rtf_world"], "{:.1f}x"),
+                         fmt(r["rtf"], "{:.1f}x"), fmt(r["wall_s"]), fmt(r["sim_world"]),
+                         fmt(r["sim_s"]), fmt(r["rss_vehicle_mean"]),
                          fmt(r["rss_vehicle_max"]), fmt(r["pss_vehicle_mean"]),
                          fmt(r["rss_world"]), fmt(r["cpu_s"]),
                          fmt(r["cpu_per_sim_s"], "{:.3f}"), fmt(r["lag_p95_ms"]),
@@ -200,7 +208,8 @@ def main() -> int:
                          str(r["exit"]), r["error"][:40]])
             print(f"  multi N={n} done", file=sys.stderr, flush=True)
         print("\nmulti-process (shoal run)")
-        print(table(["N", "target", "rtf", "wall s", "sim s", "RSS/veh MB", "RSS max",
+        print(table(["N", "target", "rtf world", "rtf seen", "wall s", "sim world",
+                     "sim seen", "RSS/veh MB", "RSS max",
                      "PSS/veh MB", "world MB", "CPU s", "CPU/sim s", "lag p95 ms", "conv", "t_cvg",
                      "exit", "error"], rows))
     if args.inproc and args.inproc_sizes:
