@@ -292,14 +292,14 @@ def _jsonable(o):
 
 
 def camera_videos(world, args) -> list:
-    """``--camera-video ID``: attach a video writer per id (launch/camera_video.py); the
+    """``--camera-video ID``: attach a video writer per id (world/camera_video.py); the
     world writes them because it renders.  ValueError for a bad id or a missing ``--out``."""
     ids = list(dict.fromkeys(getattr(args, "camera_video", None) or []))
     if not ids:
         return []
     if not args.out:
         raise ValueError("--camera-video needs --out DIR (the video is DIR/camera-ID.mp4)")
-    from shoal.launch import camera_video
+    from shoal.world import camera_video
 
     return [camera_video.CameraVideo(world, vid, camera_video.path_for(args.out, vid))
             for vid in ids]

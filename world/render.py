@@ -23,7 +23,7 @@ fiducial marker (``world/fiducial.py``); rocks are vertical prisms (a circle is 
    generator reseeded from the camera's own stream every frame), quantised to 8 bits.
 
 Images are grey (one channel): the detector works on grey, and it is a third of the work of
-colour.  The video tints them (``launch/camera_video.py``).
+colour.  The video tints them (``world/camera_video.py``).
 """
 
 from __future__ import annotations

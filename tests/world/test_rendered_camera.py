@@ -13,8 +13,8 @@ import sys
 import cv2
 import numpy as np
 import pytest
-from shoal.launch.camera_video import CameraVideo
 from shoal.world.camera_rendered import RenderedCameras
+from shoal.world.camera_video import CameraVideo
 from shoal.world.sim import World
 
 from shoal import scenario
