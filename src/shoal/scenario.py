@@ -90,8 +90,9 @@ class Strategy(_S):
     heartbeat_s: Pos = 10.0
     lost_after_s: Pos = 60.0
     #: ADWCC beta (eq. 7): "paper" = x in metres as printed (steps stall beyond ~1.6 d_e);
-    #: "cosine" = x = |cos(e_ij, e_hat)|, scale-free (docs/adwcc.md); pass to adwcc.update
-    beta: Literal["paper", "cosine"] = "paper"
+    #: "cosine" = x = |cos(e_ij, e_hat)|, scale-free (docs/adwcc.md); pass to adwcc.update.
+    #: Default "cosine": with "paper" hampered vehicles crawl (docs/performance.md)
+    beta: Literal["paper", "cosine"] = "cosine"
     #: a hampered vehicle: "adwcc" = Alg. 2 loops from where it stopped (the paper);
     #: "detour" = around the obstacle, on along the leg, ADWCC near the goal (docs/performance.md)
     hampered: Literal["adwcc", "detour"] = "detour"
@@ -103,7 +104,10 @@ class Strategy(_S):
     step: Literal["adwcc", "estimate"] = "estimate"
     #: "adwcc": unhampered vehicles too run ADWCC loops once all legs should be over
     #: (corrects the movement error of dead reckoning; docs/performance.md); "none": paper
-    settle: Literal["none", "adwcc"] = "none"
+    settle: Literal["none", "adwcc"] = "adwcc"
+    #: "reject": a loop leaves out neighbours whose error vector is far from the others'
+    #: median (still moving, misread); "keep": all, as eq. 6 (docs/performance.md)
+    outliers: Literal["keep", "reject"] = "reject"
 
 
 class Run(_S):
