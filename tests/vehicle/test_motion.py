@@ -103,12 +103,16 @@ def test_vehicle_walled_in_by_a_concave_obstacle_escapes(seed, hampered):
     assert gap.min() > 0  # never inside a rock
 
 
-def test_transit_without_obstacles_is_not_hampered():
-    sc, h, plan = setup((8.0, -9.0))
+@pytest.mark.parametrize("settle", ["none", "adwcc"])
+def test_transit_without_obstacles_is_not_hampered(settle):
+    """Open water, exact world: the leg ends on the slot; without settle (the paper) no loop
+    runs, with settle one loop confirms the spot and stops."""
+    sc, h, plan = setup((8.0, -9.0), settle=settle)
     h.adopt(ME, plan)
     h.run(600, stop=lambda h: h.vehicles[ME].phase == "arrived")
     v = h.vehicles[ME]
-    assert v.outcome == "arrived" and not v.ctx.hampered and v.ctx.loops == 0
+    assert v.outcome == "arrived" and not v.ctx.hampered
+    assert v.ctx.loops == (0 if settle == "none" else 1), v.ctx.log
     assert dist_to_slot(h, plan) < 1e-6
 
 
@@ -137,3 +141,41 @@ def test_corridor_and_obstacle_clusters():
     ob = ob[np.argsort(ob[:, 0])]
     assert tuple(ob[0]) == (-3.0, 0.0)
     assert ob[1, 0] == 2.0 and abs(ob[1, 1]) == pytest.approx(np.abs(wall[:, 1]).min())
+
+
+def test_slot_on_a_rock_is_approached_and_reported_blocked():
+    """TOLC put the slot inside a rock: the vehicle gets as close as its standoff allows,
+    stops there as 'slot blocked' instead of escaping forever, and never enters the rock."""
+    sx, sy = 3.5, -6.06
+    rock = (sx, sy, 0.4)
+    sc, h, plan = setup((sx + 3.0, sy - 3.0), circles=[rock])
+    h.adopt(ME, plan)
+    h.run(1500, stop=lambda h: h.vehicles[ME].phase == "arrived")
+    v = h.vehicles[ME]
+    assert v.outcome == "arrived" and v.ctx.slot_blocked, v.ctx.log
+    assert v.ctx.loops <= 10 and v.ctx.escapes == 0, v.ctx.log
+    path = np.array(h.world.path[ME])
+    gap = np.hypot(path[:, 0] - sx, path[:, 1] - sy) - rock[2]
+    assert gap.min() > 0
+    assert dist_to_slot(h, plan) < rock[2] + 1.2  # by the rock, not somewhere else
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_settle_corrects_the_movement_error_of_dead_reckoning(seed):
+    """+-30 % movement error: the paper's hybrid ends where dead reckoning puts each vehicle;
+    with settle every vehicle loops once the legs near it should be over, and the formation
+    ends within a few eps_tr of its shape."""
+    from test_swarm import ALGO as SWARM_ALGO
+    from test_swarm import formation_error, make
+
+    errs = {}
+    for settle in ("none", "adwcc"):
+        sc, poses = make(6, seed, strategy={"settle": settle})
+        h = Harness(sc, poses, seed=seed, algo=SWARM_ALGO, move_frac=0.3)
+        h.run(1500, stop=lambda h: h.all_in(("arrived",)))
+        assert h.all_in(("arrived",)), h.phases()
+        errs[settle] = formation_error(h)
+        if settle == "adwcc":
+            assert all(h.vehicles[v].ctx.loops >= 1 for v in h.ids)
+    eps = scenario.eps_tr(sc)
+    assert errs["adwcc"] < 3 * eps and errs["adwcc"] < 0.5 * errs["none"], errs

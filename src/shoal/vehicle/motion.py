@@ -26,10 +26,15 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   the ``SECTOR_TARGETS`` nearest expected neighbours in camera range and the direction it
   is about to move in (:func:`.scan.sector_headings`); a sector scan that sees fewer than
   ``min(2, targets)`` planned neighbours is followed by the full scan.
+* **Outliers** (``strategy.outliers = "reject"``, default; a deviation): neighbours whose
+  error vector is far from the median of the others' are left out of the update
+  (:func:`inliers`) - a neighbour still moving, or a misread id.
 * **Far steps** (``strategy.step = "estimate"``, default; a deviation).  eq. 6 moves at
   most half the error a loop (beta <= 0.5) and each loop costs a scan; while the undamped
   estimate ``error`` is longer than ``FAR_EPS`` x eps_tr the loop moves by it (plus the
   obstacle term) instead, and by eq. 6 nearer the slot, where noise dominates the estimate.
+  The consensus baseline keeps its own step (uniform weights, ``k / (k + 1)`` of the mean
+  error: already nearly undamped).
 * **Blocked slot** (a deviation).  A slot the plan put on or next to a rock (TOLC cannot
   know the rocks) is unreachable: the obstacle term of eq. 6 balances the pull, the
   undamped error never falls below ``eps_tr`` and the paper's loop would escape and come
@@ -43,18 +48,19 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
 * **Mean stop** (``strategy.stop_rule = "mean"``, default; a deviation).  The bounded rule
   (docs/adwcc.md) needs one loop's undamped estimate below ``eps_tr``; with +-10 % image
   noise a loop's estimate jitters by about that much, so the loop could run on at its noise
-  floor.  "mean" also stops when the mean of the last ``FIX_LOOPS`` (>= 2) estimates, each
+  floor.  "mean" also stops when the mean of the last ``estimate.FIX_LOOPS`` (>= 2) estimates, each
   carried along by the moves since, is below ``eps_tr``.
 * **No progress.**  The loop is *stuck* when two consecutive moves were cut short (blocked
   or hampered before half the step), or when, with an obstacle within ``2 clearance``, a
   slot not blocked and the estimate longer than ``FAR_EPS`` x eps_tr, the error estimate ``|error|`` made no new best (by 10 %) in
-  ``STUCK_LOOPS`` loops, or when steps longer than ``2 eps_tr`` flipped direction back and
-  forth twice (shorter ones are the noise floor, not an oscillation).  Then it *escapes*
+  ``STUCK_LOOPS`` loops, or when, with an obstacle near, steps longer than ``2 eps_tr``
+  flipped direction back and forth twice (shorter ones are the noise floor; in open water a
+  flip is noise too, and following a boundary could not help).  Then it *escapes*
   (:func:`.detour.escape`) and resumes the loop.
 * **Settle** (``strategy.settle = "adwcc"``; a deviation, off by default).  In the paper
   an unhampered vehicle ends at its dead-reckoned slot, carrying its movement error
   (``noise.move``: +-10 % of the leg).  With settle it runs the ADWCC loop too, once every
-  unhampered member should have ended its leg (:func:`transit_all_s`, from the plan's
+  member near its slot should have ended its leg (:func:`transit_all_s`, from the plan's
   legs), so the neighbours it measures are where they will stay.
 * After ``strategy.max_loops`` loops without stopping the vehicle gives up (reported).
 """
@@ -74,18 +80,17 @@ from shoal import wire
 from shoal.scenario import Scenario, eps_tr
 
 from .detour import detour, escape
+from .estimate import STUCK_LOOPS, Fixes, Progress, blocked_slot, free_goal, inliers
 from .planning import Algorithms, EpochPlan
 from .primitives import Move, MoveResult, Request, Wait, corridor_blocked, heading_of, unit
 from .scan import ScanResult, scan, sector_headings
 
 CORRIDOR_MARGIN_M = 0.25
-STUCK_LOOPS = 3
-STUCK_GAIN = 0.9
 SECTOR_TARGETS = 4
-FIX_LOOPS = 4
-SETTLE_SPEED = 0.8  # x max_speed: the pace of a leg assumed by the settle wait
-SETTLE_MARGIN_S = 3.0
-FAR_EPS = 2.0  # x eps_tr: beyond, strategy.step "estimate" moves by the undamped estimate
+OUTLIER_FLOOR = 0.3  # x d_e: an e_ij closer than this to the median is never an outlier
+SETTLE_SPEED = 0.9  # x max_speed: the pace of a leg assumed by the settle wait
+SETTLE_MARGIN_S = 2.0
+FAR_EPS = 3.0  # x eps_tr: beyond, strategy.step "estimate" moves by the undamped estimate
 SECTOR_RANGE = 0.8  # x camera range: neighbours expected farther are not aimed at
 
 Proc = Generator[Request, object, str]
@@ -176,62 +181,6 @@ def transit(ctx: MotionContext) -> Proc:
     return "hampered"
 
 
-class Progress:
-    """No-progress detection over the loops of one ADWCC run."""
-
-    def __init__(self, flip_min: float = 0.0):
-        self.flip_min = flip_min
-        self.best = math.inf
-        self.since_best = 0
-        self.short_moves = 0
-        self.flips = 0
-        self.last_step: np.ndarray | None = None
-
-    def observe(self, err: float, step: np.ndarray, obstacle_near: bool) -> bool:
-        if err < STUCK_GAIN * self.best:
-            self.best, self.since_best = err, 0
-        else:
-            self.since_best += 1
-        big = float(np.hypot(*step)) > self.flip_min
-        if big and self.last_step is not None and float(
-                np.dot(unit(heading_of(step)), unit(heading_of(self.last_step)))) < -0.7:
-            self.flips += 1
-        elif big:
-            self.flips = 0
-        if big:
-            self.last_step = step
-        return (self.short_moves >= 2 or self.flips >= 2
-                or (obstacle_near and self.since_best >= STUCK_LOOPS))
-
-    def moved(self, res: MoveResult, commanded: float) -> None:
-        short = res.state != "done" or res.hampered
-        self.short_moves = self.short_moves + 1 if short and res.travelled_m < 0.5 * commanded \
-            else 0
-
-    def reset(self) -> None:
-        self.__init__(self.flip_min)
-
-
-class Fixes:
-    """The last ``FIX_LOOPS`` estimates of the way to the slot, each moved along with the
-    vehicle since (odometry), for the ``stop_rule = "mean"`` test: one loop's estimate
-    carries the image noise of a few sightings, the mean of k has 1/sqrt(k) of it."""
-
-    def __init__(self):
-        self.v: list[np.ndarray] = []
-
-    def add(self, est: np.ndarray) -> float | None:
-        """Record an estimate; the length of the mean of the last k >= 2 (else None)."""
-        self.v = [*self.v[-(FIX_LOOPS - 1):], np.asarray(est, dtype=float)]
-        return float(np.hypot(*np.mean(self.v, axis=0))) if len(self.v) >= 2 else None
-
-    def moved(self, d: np.ndarray) -> None:
-        self.v = [e - d for e in self.v]
-
-    def clear(self) -> None:
-        self.v = []
-
-
 def _measure(ctx: MotionContext, s: ScanResult) -> dict[int, tuple[float, float]]:
     ords = ctx.plan.ord_of
     return {ords[j]: p for j, p in s.neighbours.items() if j in ords and j != ctx.me}
@@ -266,29 +215,6 @@ def loop_scan(ctx: MotionContext, valid, expected: dict, est: np.ndarray | None
     return s
 
 
-def _blocked_slot(obst: np.ndarray, est: np.ndarray, r: float) -> bool:
-    """The estimated slot (``est`` from here) lies within ``2 r`` of an obstacle point."""
-    return bool(len(obst)) and float(np.min(np.hypot(*(obst - est).T))) < 2 * r
-
-
-def free_goal(points, est: np.ndarray, standoff: float) -> np.ndarray:
-    """How far the straight way to ``est`` stays ``standoff`` clear of every obstacle point:
-    the last such point of the segment (``est`` itself if the whole way is clear, here if
-    none is) — the best reachable spot when the slot is on or next to a rock (vectorised
-    over 65 samples of the segment)."""
-    p = np.asarray(points, dtype=float).reshape(-1, 2)
-    est = np.asarray(est, dtype=float)
-    if not len(p):
-        return est
-    cand = np.linspace(0.0, 1.0, 65)[:, None] * est
-    gap = np.min(np.hypot(cand[:, None, 0] - p[None, :, 0], cand[:, None, 1] - p[None, :, 1]),
-                 axis=1)
-    bad = np.flatnonzero(gap < min(standoff, 0.999 * gap[0]))  # already closer: no nearer
-    if not len(bad):
-        return est
-    return cand[bad[0] - 1] if bad[0] > 0 else np.zeros(2)
-
-
 def control_loop(ctx: MotionContext, phase: str) -> Proc:
     """Alg. 2 (``phase`` "adwcc") or the consensus baseline (``phase`` "consensus")."""
     ctx.set_phase(phase)
@@ -303,11 +229,16 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
     est = ctx.slot - ctx.position()
     loop_clear = min(sc.strategy.clearance_m, r)
     cut = False  # the last move, aimed at a free goal, was cut short
+    # the baseline keeps its own (uniform, nearly undamped) step: no far steps
+    far_steps = sc.strategy.step == "estimate" and phase == "adwcc"
     while ctx.loops < sc.strategy.max_loops:
         ctx.loops += 1
         s = yield from loop_scan(ctx, valid, expected, est)
         obst = obstacle_vectors(s.obstacles, link)
-        u = update(own_ord, _measure(ctx, s), expected, obst, e_hat, r=r,
+        seen = _measure(ctx, s)
+        if sc.strategy.outliers == "reject":
+            seen = inliers(seen, expected, OUTLIER_FLOOR * d_e)
+        u = update(own_ord, seen, expected, obst, e_hat, r=r,
                    q=sc.strategy.q, c=sc.strategy.c, eps_tr=eps, stop_rule=sc.strategy.stop_rule,
                    beta_mode=sc.strategy.beta)
         step, err = np.asarray(u.step, dtype=float), float(np.hypot(*u.error))
@@ -321,14 +252,14 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
                 return "arrived"
         else:
             est = np.asarray(u.error, dtype=float)
-            blocked = _blocked_slot(obst, est, r)
+            blocked = blocked_slot(obst, est, r)
             mean = fixes.add(est) if sc.strategy.stop_rule == "mean" else None
             if u.stop or (mean is not None and mean < eps):
                 ctx.last_error = err if u.stop else mean
                 ctx.log.append(f"loop {ctx.loops}: stop, err {err:.3f} mean {mean} "
                                f"sees {list(u.neighbours)}")
                 return "arrived"
-            if sc.strategy.step == "estimate" and err > FAR_EPS * eps:  # far: undamped
+            if far_steps and err > FAR_EPS * eps:  # far: the undamped estimate
                 step = est + np.asarray(u.obstacle_push, dtype=float)
             if blocked:  # aim at the best reachable spot instead (module doc)
                 goal = free_goal(s.obstacles, est, standoff)
@@ -341,7 +272,7 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
                        f"step {float(np.hypot(*step)):.3f}" + (" slot blocked" if blocked else ""))
         near = bool(len(obst)) and float(np.min(np.hypot(obst[:, 0], obst[:, 1]))) \
             < 2 * sc.strategy.clearance_m
-        stuck = prog.observe(err, step, near and not blocked and err > FAR_EPS * eps)
+        stuck = prog.observe(err, step, near and not blocked and err > FAR_EPS * eps, near)
         if blocked and (float(np.hypot(*step)) < eps or prog.since_best >= STUCK_LOOPS
                         or cut):
             ctx.slot_blocked = True
@@ -365,7 +296,7 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
         if isinstance(res, MoveResult):
             prog.moved(res, n)
             cut = blocked and prog.short_moves >= 1
-            fixes.moved(unit(h) * res.travelled_m)
+            fixes.moved(unit(h) * res.travelled_m, FAR_EPS * eps)
             if est is not None:
                 est = est - unit(h) * res.travelled_m
     ctx.gave_up = True
@@ -374,11 +305,15 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
 
 
 def transit_all_s(ctx: MotionContext) -> float:
-    """When every unhampered member should have ended its leg, from the plan (s after the
-    plan): the longest leg at ``SETTLE_SPEED`` of full speed plus a half turn and a margin."""
-    v = ctx.sc.vehicle
-    longest = max((d for d, _ in ctx.plan.legs.values()), default=0.0)
-    return longest / (SETTLE_SPEED * v.max_speed) + 180.0 / v.yaw_rate_deg_s + SETTLE_MARGIN_S
+    """When the members the settle loop will look at (slots within camera range of mine)
+    should have ended their legs, in s after the plan: their longest leg at ``SETTLE_SPEED``
+    of full speed plus a half turn and a margin."""
+    v, me = ctx.sc.vehicle, np.asarray(ctx.plan.slot[ctx.me], dtype=float)
+    reach = SECTOR_RANGE * ctx.sc.camera.range_m
+    legs = [d for j, (d, _) in ctx.plan.legs.items()
+            if float(np.hypot(*(np.asarray(ctx.plan.slot[j], dtype=float) - me))) <= reach]
+    return max(legs, default=0.0) / (SETTLE_SPEED * v.max_speed) + 180.0 / v.yaw_rate_deg_s \
+        + SETTLE_MARGIN_S
 
 
 def mission(ctx: MotionContext) -> Proc:

@@ -13,6 +13,7 @@ headings of :func:`sector_headings` instead: the fewest that cover given bearing
 
 from __future__ import annotations
 
+import math
 from collections.abc import Collection, Generator
 from dataclasses import dataclass, field
 
@@ -90,15 +91,22 @@ def _ang(a: float, b: float) -> float:
 
 
 def sweep_order(heads: list[float], current_deg: float) -> list[float]:
-    """Order headings for the least turning: the sweep never crosses the widest gap between
-    them; it starts at whichever end of the covered arc is nearer the current heading."""
+    """Order headings for the least turning: one sweep across all of them, skipping one of
+    the gaps between neighbouring headings and starting at whichever end is cheaper to reach
+    from the current heading; every gap and both directions are tried (O(k^2), k small).
+    Tested against brute force over all orders."""
     h = sorted(x % 360.0 for x in heads)
     if len(h) <= 1:
         return h
-    gaps = [(h[(k + 1) % len(h)] - h[k]) % 360.0 for k in range(len(h))]
-    k = int(np.argmax(gaps))
-    arc = h[k + 1:] + h[:k + 1]  # counter-clockwise from the end of the widest gap
-    return arc if _ang(current_deg, arc[0]) <= _ang(current_deg, arc[-1]) else arc[::-1]
+    best, best_cost = h, math.inf
+    for k in range(len(h)):
+        arc = h[k + 1:] + h[:k + 1]  # counter-clockwise, skipping the gap after h[k]
+        span = (arc[-1] - arc[0]) % 360.0
+        for seq in (arc, arc[::-1]):
+            cost = _ang(current_deg, seq[0]) + span
+            if cost < best_cost - 1e-12:
+                best, best_cost = seq, cost
+    return best
 
 
 def scan(me: int, valid: Collection[int], current_deg: float, retries: int = 2,
