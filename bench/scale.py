@@ -21,7 +21,7 @@ CPU per sim second, reaction lag p95, converged / t_cvg.
 recording), each N in a child process limited to ``--mem-gb`` of address space and
 ``--inproc-wall`` s: sim seconds reached, wall s, rtf, peak RSS, the phase counts reached,
 and the three functions with the most own time (cProfile) so a slow size says why.  The
-scenario is paper-matlab-10 rescaled to N.
+scenario is paper-matlab-10 rescaled to N at ``--density`` times its density.
 """
 
 from __future__ import annotations
@@ -126,11 +126,12 @@ def multi(n: int, rtf: float, max_sim: float, out: Path) -> dict:
 INPROC_CHILD = r"""
 import cProfile, json, pstats, resource, sys, time
 mem_gb, n, sim, wall_cap = float(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
+density = float(sys.argv[5])
 resource.setrlimit(resource.RLIMIT_AS, (int(mem_gb * 2**30),) * 2)
 from shoal import scenario as sc
 from shoal.launch import inproc, scaling, scenarios
 base, _ = scenarios.load("paper-matlab-10")
-d = sc.to_dict(scaling.scaled(base, n)); d["run"]["max_sim_s"] = sim
+d = sc.to_dict(scaling.scaled(base, n, density)); d["run"]["max_sim_s"] = sim
 t0 = time.perf_counter()
 r = inproc.InprocRun(sc.from_dict(d), "bench", None, record=False)
 t_init = time.perf_counter() - t0
@@ -158,13 +159,13 @@ report()
 """
 
 
-def inproc(n: int, sim: float, wall_cap: float, mem_gb: float) -> dict:
+def inproc(n: int, sim: float, wall_cap: float, mem_gb: float, density: float) -> dict:
     p = subprocess.run([sys.executable, "-c", INPROC_CHILD, str(mem_gb), str(n), str(sim),
-                        str(wall_cap)], capture_output=True, text=True,
+                        str(wall_cap), str(density)], capture_output=True, text=True,
                        timeout=wall_cap + 600)
     last = [x for x in p.stdout.splitlines() if x.startswith("{")]
     if not last:
-        return {"N": n, "error": (p.stderr.strip().splitlines() or ["no output"])[-1]}
+        return {"N": n, "error": (p.stderr.strip().splitlines() or ["no output"])[-1][:160]}
     return json.loads(last[-1])
 
 
@@ -189,6 +190,9 @@ def main() -> int:
     a.add_argument("--inproc-sim", type=float, default=20.0)
     a.add_argument("--inproc-wall", type=float, default=600.0)
     a.add_argument("--mem-gb", type=float, default=8.0)
+    a.add_argument("--density", type=float, default=2.0,
+                   help="in-process: vehicles per m^2 relative to paper-matlab-10 (default 2:"
+                        " at the paper's density 1000 random vehicles break Assumption 1)")
     a.add_argument("--out", default="runs/bench-scale")
     args = a.parse_args()
     print(f"machine: {os.cpu_count()} cores, load average "
@@ -215,13 +219,14 @@ def main() -> int:
     if args.inproc and args.inproc_sizes:
         rows = []
         for n in args.inproc_sizes:
-            r = inproc(n, args.inproc_sim, args.inproc_wall, args.mem_gb)
+            r = inproc(n, args.inproc_sim, args.inproc_wall, args.mem_gb, args.density)
             rows.append([str(n), fmt(r.get("init_s")), fmt(r.get("sim_s")), fmt(r.get("wall_s")),
                          fmt(r.get("rtf"), "{:.2f}x"), fmt(r.get("rss_mb"), "{:.0f}"),
                          " ".join(f"{k} {v}" for k, v in (r.get("phases") or {}).items()),
                          "; ".join(r.get("top") or []), r.get("error", "")])
             print(f"  inproc N={n} done", file=sys.stderr, flush=True)
-        print(f"\nin-process (InprocRun, no recording, <= {args.inproc_sim:g} sim s, "
+        print(f"\nin-process (InprocRun, no recording, density x{args.density:g}, "
+              f"<= {args.inproc_sim:g} sim s, "
               f"<= {args.inproc_wall:g} wall s, <= {args.mem_gb:g} GB)")
         print(table(["N", "init s", "sim s", "wall s", "rtf", "RSS MB", "phases",
                      "top functions by own time", "error"], rows))

@@ -51,12 +51,16 @@ def packet_bytes(n: int, current: int) -> int:
     return current if need <= current else int(16 * math.ceil(need / 16))
 
 
-def scaled(s: sc.Scenario, n: int) -> sc.Scenario:
-    """The scenario with ``n`` vehicles (see the module docstring).  Raises ScenarioError."""
+def scaled(s: sc.Scenario, n: int, density: float = 1.0) -> sc.Scenario:
+    """The scenario with ``n`` vehicles (see the module docstring); ``density`` > 1 packs
+    them that many times denser than the base (benches of very large N, where isolated
+    vehicles at the base density break Assumption 1).  Raises ScenarioError."""
     if n < 1:
         raise sc.ScenarioError("swarm.count", f"--count must be >= 1, got {n}")
+    if not density > 0:
+        raise ValueError(f"density must be > 0, got {density}")
     (cx, cy), (hx, hy), sep = base_area(s)
-    f = math.sqrt(n / s.swarm.count)
+    f = math.sqrt(n / s.swarm.count / density)
     hx, hy = hx * f, hy * f
     d = sc.to_dict(s)
     d["swarm"] = {"count": n, "spawn": {"area": [[cx - hx, cy - hy], [cx + hx, cy + hy]],
