@@ -348,6 +348,22 @@ class Sweep:
             sys.stdout.write("\n")
 
 
+def code_version() -> dict:
+    """The git commit of the code the runs use, and the tracked files that differ from it
+    (best effort: {} outside a git checkout).  Recorded at the start and the end of a sweep
+    in sweep.json, so a sweep over a changing tree says so."""
+    here = Path(__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "-C", str(here), "rev-parse", "HEAD"], capture_output=True,
+                              text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(here), "status", "--porcelain",
+                                "--untracked-files=no"], capture_output=True, text=True,
+                               timeout=10).stdout.splitlines()
+    except (OSError, subprocess.SubprocessError):
+        return {}
+    return {"head": head, "modified_files": sorted(x[3:] for x in dirty)} if head else {}
+
+
 def _dur(s: float) -> str:
     s = int(s)
     return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
@@ -396,11 +412,11 @@ def main(args) -> int:
         print(f"{len(points)} runs, jobs {args.jobs}, {'in-process' if args.inproc else 'processes'}")
         return EXIT_OK
     out.mkdir(parents=True, exist_ok=True)
-    (out / "sweep.json").write_text(json.dumps({
-        "scenario": base.name, "source": args.scenario, "count": args.count,
-        "seeds": args.seeds, "controller": args.controller, "assign": args.assign,
-        "set": args.set, "inproc": args.inproc, "obstacles": args.obstacles, "runs": [p.run_id for p in points]},
-        indent=1) + "\n")
+    meta = {"scenario": base.name, "source": args.scenario, "count": args.count,
+            "seeds": args.seeds, "controller": args.controller, "assign": args.assign,
+            "set": args.set, "inproc": args.inproc, "obstacles": args.obstacles,
+            "code_at_start": code_version(), "runs": [p.run_id for p in points]}
+    (out / "sweep.json").write_text(json.dumps(meta, indent=1) + "\n")
     sweep = Sweep(args, base, points, out)
     todo = sweep.resume()
     print(f"{base.name}: {len(points)} runs, {len(points) - len(todo)} already complete, "
@@ -417,6 +433,8 @@ def main(args) -> int:
         for s, h in old.items():
             signal.signal(s, h)
         sweep.write_results()
+        meta["code_at_end"] = code_version()
+        (out / "sweep.json").write_text(json.dumps(meta, indent=1) + "\n")
     rows = [sweep.rows[p.run_id] for p in points if p.run_id in sweep.rows]
     try:
         from . import plots
