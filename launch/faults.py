@@ -224,6 +224,7 @@ class Injector:
     paused: set[int] = field(default_factory=set)
     restarted_at: dict[int, float] = field(default_factory=dict)
     killed: set[int] = field(default_factory=set)
+    up_at: dict[int, float] = field(default_factory=dict)
 
     def __post_init__(self):
         self.steps = process_steps(self.launch.s)
@@ -235,6 +236,15 @@ class Injector:
                 continue
             step.done = True
             self._apply(step, t)
+        for v in self.restarted_at:
+            if v not in self.up_at and self._reporting(v, self.launch.state):
+                self.up_at[v] = t
+
+    def _reporting(self, v: int, state) -> bool:
+        """The restarted vehicle's new incarnation is up and has reported."""
+        log = state.vehicles.get(v)
+        return f"agent/{v}" in state.alive and log is not None and log.latest is not None \
+            and log.latest.t >= self.restarted_at[v] and log.fresh
 
     def _apply(self, step: Step, t: float) -> None:
         sup, name = self.launch.sup, f"agent-{step.vehicle}"
@@ -284,12 +294,13 @@ class Injector:
         for v in self.killed:  # its liveliness token must be gone
             if f"agent/{v}" in state.alive:
                 return False
-        for v, t0 in self.restarted_at.items():  # the new incarnation is up and reporting
-            log = state.vehicles.get(v)
-            if f"agent/{v}" not in state.alive or log is None or log.latest is None \
-                    or log.latest.t < t0:
-                return False
-        return True
+        return all(self._reporting(v, state) for v in self.restarted_at)
+
+    def heal_time(self) -> float:
+        """When the faults healed for the liveness budget: the last heal, or a restarted
+        process's first report if later (its start-up takes wall time: ~1.5 s, i.e. ~75 s
+        of sim time at rtf 50, which is the machine's, not the protocol's)."""
+        return max([self.settle_t, *self.up_at.values()])
 
     def resume_all(self) -> None:
         """Before shutdown: a stopped process cannot handle SIGTERM."""
@@ -311,23 +322,14 @@ def run_inproc(s: sc.Scenario, out, run: str | None = None,
     import json
     from pathlib import Path
 
-    from shoal import wire
-
     from . import safety
     from . import summary as sm
     from .inproc import InprocRun
 
-    class _Run(InprocRun):
-        def _deliver(self, a, msg):  # the world publishes Rx for a dead vehicle too:
-            if not a.alive and isinstance(msg, wire.Rx):  # record it as the bus recorder
-                self._record(a.tx_key.rsplit("/", 1)[0] + "/rx", msg)
-                return
-            super()._deliver(a, msg)
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     run = run or re.sub(r"[^A-Za-z0-9_.-]", "_", f"{s.name}-{s.seed}")
-    r = _Run(s, run, out)
+    r = InprocRun(s, run, out)  # records Rx to dead vehicles too, as the bus recorder
     settle = settle_time(s)
     n_proc = sum(f.kind in PROCESS_KINDS for f in s.faults)
     t_complete, crash = None, None

@@ -449,13 +449,21 @@ class Launch:
         self.close_session()
         self.sup.shutdown(timeout=5.0)
 
-    def _drain_for(self, seconds: float) -> None:
+    def _drain_for(self, seconds: float, backlog_s: float = 20.0) -> None:
+        """Drain for ``seconds``, and on while samples keep coming (at most ``backlog_s``):
+        a launcher that fell behind a loaded machine must not lose the end of the record
+        (seen: the world reached max_sim_s 70 sim s ahead of the recorder)."""
         if self.session is None:
             return
-        end = time.monotonic() + seconds
-        while time.monotonic() < end:
+        now = time.monotonic()
+        end, hard = now + seconds, now + max(seconds, backlog_s)
+        while (now := time.monotonic()) < hard:
             if self.drain() == 0:
+                if now >= end:
+                    return
                 time.sleep(0.01)
+            else:
+                end = max(end, now + 0.05)
 
     def close_session(self) -> None:
         if self.session is not None:
@@ -513,7 +521,8 @@ def finish(launch: Launch, wall0: float, converged: bool) -> dict | None:
 
     summary.update(safety.evaluate(launch.s, launch.out / "run.mcap", world_report,
                                    t_complete=launch.t_complete,
-                                   budget_s=getattr(launch.args, "liveness_budget", None)))
+                                   budget_s=getattr(launch.args, "liveness_budget", None),
+                                   t_heal=launch.injector.heal_time()))
     sm.write(launch.out / "summary.json", summary)
     report.render_trajectories(summary, launch.state, launch.out / "trajectories.png")
     if launch.args.video:

@@ -136,8 +136,9 @@ def accounting(bus: dict, world_report: dict | None) -> dict:
     return out
 
 
-def liveness(s: sc.Scenario, t_complete: float | None, budget_s: float | None) -> dict:
-    heal = settle_time(s)
+def liveness(s: sc.Scenario, t_complete: float | None, budget_s: float | None,
+             t_heal: float | None = None) -> dict:
+    heal = settle_time(s) if t_heal is None else max(settle_time(s), t_heal)
     budget = default_budget(s) if budget_s is None else float(budget_s)
     recover = None if t_complete is None else max(0.0, t_complete - heal)
     return {"t_heal_s": heal, "t_complete_s": t_complete, "recover_s": recover,
@@ -145,7 +146,8 @@ def liveness(s: sc.Scenario, t_complete: float | None, budget_s: float | None) -
 
 
 def evaluate(s: sc.Scenario, mcap: Path, world_report: dict | None, *,
-             t_complete: float | None, budget_s: float | None = None) -> dict:
+             t_complete: float | None, budget_s: float | None = None,
+             t_heal: float | None = None) -> dict:
     """``{"safety", "liveness", "accounting"}`` for summary.json (never raises on a
     missing or damaged recording: the problem is reported instead)."""
     try:
@@ -153,7 +155,7 @@ def evaluate(s: sc.Scenario, mcap: Path, world_report: dict | None, *,
     except Exception as e:  # noqa: BLE001 - a damaged file is a finding, not a crash
         err = f"cannot read {mcap}: {type(e).__name__}: {e}"
         return {"safety": {"ok": False, "error": err}, "accounting": {"ok": False, "error": err},
-                "liveness": liveness(s, t_complete, budget_s)}
+                "liveness": liveness(s, t_complete, budget_s, t_heal)}
     plans = plan_checks(bus["status"])
     contacts = contact_checks(world_report)
     safety = {**plans, **contacts}
@@ -161,4 +163,5 @@ def evaluate(s: sc.Scenario, mcap: Path, world_report: dict | None, *,
                         or contacts["contact_violations"])
     acc = accounting(bus, world_report)
     acc["bus_raw"] = {f"{k}:{r}": n for (k, r), n in sorted(bus["raw"].items())}
-    return {"safety": safety, "liveness": liveness(s, t_complete, budget_s), "accounting": acc}
+    return {"safety": safety, "liveness": liveness(s, t_complete, budget_s, t_heal),
+            "accounting": acc}
