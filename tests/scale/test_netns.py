@@ -112,6 +112,16 @@ class Procs:
                     return None
         return None
 
+    def wait(self, name: str, timeout: float) -> int | None:
+        """The exit code of a process expected to end by itself (None: it did not)."""
+        for n, p in self.all:
+            if n == name:
+                try:
+                    return p.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    return None
+        return None
+
     def close(self) -> None:
         for _, p in reversed(self.all):
             if p.poll() is None:
@@ -197,7 +207,7 @@ def test_six_vehicles_over_veth_links_then_one_link_cut(tmp_path):
         assert again["members"] == [i for i in range(1, N + 1) if i != CUT]
         assert again["epoch"] > first["epoch"] and again["t"] > first["t"]
         assert procs.stop("monitor") == 0  # it sends Ctl(stop): the world ends, writes world.json
-        assert procs.stop("world") == 0
+        assert procs.wait("world", 30) == 0  # it exits by itself after Ctl(stop)
         for i in range(1, N + 1):  # the cut one too: it keeps running, unreachable
             assert procs.stop(f"agent-{i}") == 0
         world = json.loads((tmp_path / "world.json").read_text())
