@@ -258,7 +258,7 @@ class Injector:
             self.killed.add(step.vehicle)
         elif step.action == "restart":
             if child is not None and child.poll() is None:  # a crash-restart of a live one
-                sup.kill(child, expected="fault restart")
+                sup.kill(child, expected="fault restart", wait=1.0)
             self.paused.discard(step.vehicle)
             new = sup.restart(name)
             self.killed.discard(step.vehicle)

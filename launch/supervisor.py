@@ -131,24 +131,26 @@ class Supervisor:
         return [c for c in self.children if latest[c.name] is c]
 
     # ------------------------------------------------------------------ fault injection
-    def kill(self, child: Child, expected: str) -> None:
-        """SIGKILL the child's process group now and reap it; its death is ``expected``."""
+    def kill(self, child: Child, expected: str, wait: float = 0.0) -> None:
+        """SIGKILL the child's process group now; its death is ``expected``.  Reaped by a
+        later ``poll()`` unless ``wait`` > 0 (a process in uninterruptible sleep on a loaded
+        machine can take seconds to die: the supervise loop must not block on it)."""
         child.expected = expected
         self._signal_group(child, signal.SIGKILL)
-        try:
-            child.popen.wait(5.0)
-        except subprocess.TimeoutExpired:
-            pass
+        if wait > 0:
+            try:
+                child.popen.wait(wait)
+            except subprocess.TimeoutExpired:
+                pass
         child.poll()
         child.paused = False
 
     def restart(self, name: str) -> Child:
-        """Start the same command line again (same credentials) as a new incarnation."""
+        """Start the same command line again (same credentials) as a new incarnation (the
+        old one should be dead or dying: the caller killed it)."""
         old = self.get(name)
         if old is None:
             raise SupervisorError(f"no process named {name} to restart")
-        if old.poll() is None:
-            raise SupervisorError(f"{name} is still running")
         return self.start(old.spec, incarnation=old.incarnation + 1)
 
     def pause(self, child: Child) -> None:
