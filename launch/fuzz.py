@@ -246,7 +246,7 @@ def verify(out: Path, fz: Fuzzer, state_drops: Counter) -> dict:
     exp_status = {r: n for r, n in fz.expected["status"].items() if r != "spoofed"}
     checks["status_raw"] = raw_status == exp_status
     checks["status_spoofed"] = state_drops.get("status_spoofed", 0) == \
-        fz.expected["status"].get("spoofed", 0)
+        fz.expected["status"].get("spoofed", 0) == bus["spoofed_status"]
     junk_rx, latest = Counter(), {}
     for r in bus["rx"]:
         try:

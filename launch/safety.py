@@ -34,8 +34,8 @@ from pathlib import Path
 import msgspec
 from mcap.reader import make_reader
 
+from shoal import keys, wire
 from shoal import scenario as sc
-from shoal import wire
 
 from .faults import settle_time
 
@@ -56,14 +56,19 @@ def default_budget(s: sc.Scenario) -> float:
 
 def read_bus(path: Path) -> dict:
     """Statuses, Rx, Tx, events and raw samples from ``run.mcap`` (only those topics)."""
-    out = {"status": [], "rx": [], "tx": [], "event": [], "raw": Counter()}
+    out = {"status": [], "rx": [], "tx": [], "event": [], "raw": Counter(), "spoofed_status": 0}
     want = {"Status": "status", "Rx": "rx", "Tx": "tx", "Event": "event"}
     with open(path, "rb") as f:
         reader = make_reader(f)
         for schema, channel, message in reader.iter_messages(log_time_order=False):
             name = schema.name if schema is not None else ""
             if name in want:
-                out[want[name]].append(_DEC[name].decode(message.data))
+                msg = _DEC[name].decode(message.data)
+                parsed = keys.parse_agent(channel.topic)
+                if name == "Status" and (parsed is None or int(parsed[0]) != int(msg.src)):
+                    out["spoofed_status"] += 1  # a Status in another's name: not its word
+                    continue
+                out[want[name]].append(msg)
             elif channel.topic == "raw":
                 body = json.loads(message.data)
                 kind = body.get("key", "").rsplit("/", 1)[-1]
@@ -163,5 +168,6 @@ def evaluate(s: sc.Scenario, mcap: Path, world_report: dict | None, *,
                         or contacts["contact_violations"])
     acc = accounting(bus, world_report)
     acc["bus_raw"] = {f"{k}:{r}": n for (k, r), n in sorted(bus["raw"].items())}
+    acc["spoofed_status"] = bus["spoofed_status"]
     return {"safety": safety, "liveness": liveness(s, t_complete, budget_s, t_heal),
             "accounting": acc}
