@@ -12,8 +12,8 @@
   ``(d_re - d_e) / d_e`` and ``(phi_re - phi_e) / phi_e`` per controller (paper Fig. 7),
   read from ``DIR/runs/*/summary.json``.
 
-Points are means over seeds with error bars of one standard deviation (none for a single
-seed).  Nothing here reruns anything; ``shoal report DIR`` calls :func:`render`.
+Points are medians over seeds with error bars from the 25th to the 75th percentile
+(errors and times are skewed: a mean +- one standard deviation would reach below zero).  Nothing here reruns anything; ``shoal report DIR`` calls :func:`render`.
 """
 
 from __future__ import annotations
@@ -40,7 +40,8 @@ def _plt():
 
 def series(rows: list[dict], column: str, only_converged: bool = False
            ) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray, list[str]]]:
-    """label -> (N, mean, std, notes) of ``column`` grouped by (controller, assignment)."""
+    """label -> (N, median, (2, k) distances to the 25th / 75th percentiles, notes) of
+    ``column`` grouped by (controller, assignment); notes are "used/total" runs."""
     by: dict[str, dict[int, list[float]]] = defaultdict(lambda: defaultdict(list))
     tot: dict[str, dict[int, int]] = defaultdict(lambda: defaultdict(int))
     for r in rows:
@@ -58,19 +59,18 @@ def series(rows: list[dict], column: str, only_converged: bool = False
         ns = sorted(n for n in per_n if by[label].get(n))
         if not ns:
             continue
-        vals = [np.asarray(by[label][n]) for n in ns]
-        out[label] = (np.array(ns), np.array([v.mean() for v in vals]),
-                      np.array([v.std() if len(v) > 1 else 0.0 for v in vals]),
+        q = np.array([np.percentile(by[label][n], [25, 50, 75]) for n in ns])
+        out[label] = (np.array(ns), q[:, 1], np.vstack([q[:, 1] - q[:, 0], q[:, 2] - q[:, 1]]),
                       [f"{len(by[label][n])}/{per_n[n]}" for n in ns])
     return out
 
 
 def _panel(ax, data, ylabel: str, notes: bool = False, pct: bool = False) -> None:
-    for label, (n, mean, std, note) in data.items():
+    for label, (n, mid, err, note) in data.items():
         scale = 100.0 if pct else 1.0
-        ax.errorbar(n, mean * scale, yerr=std * scale, marker="o", capsize=3, label=label)
+        ax.errorbar(n, mid * scale, yerr=err * scale, marker="o", capsize=3, label=label)
         if notes:
-            for x, y, t in zip(n, mean * scale, note, strict=True):
+            for x, y, t in zip(n, mid * scale, note, strict=True):
                 ax.annotate(t, (x, y), textcoords="offset points", xytext=(4, 4), fontsize=7)
     ax.set_xlabel("N (vehicles)")
     ax.set_ylabel(ylabel)
