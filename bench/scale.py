@@ -20,7 +20,9 @@ CPU per sim second, reaction lag p95, converged / t_cvg.
 **In-process** (``shoal run --inproc``'s :class:`~shoal.launch.inproc.InprocRun`, no
 recording), each N in a child process limited to ``--mem-gb`` of address space and
 ``--inproc-wall`` s: sim seconds reached, wall s, rtf, peak RSS, the phase counts reached,
-and the three functions with the most own time (cProfile) so a slow size says why.  The
+and the three functions with the most own time (cProfile) so a slow size says why.
+``--stub`` sizes run again with vehicles that never act (idle hulls): the runner and the
+world alone, the ceiling the vehicles' code is measured against.  The
 scenario is paper-matlab-10 rescaled to N at ``--density`` times its density.
 """
 
@@ -126,7 +128,7 @@ def multi(n: int, rtf: float, max_sim: float, out: Path) -> dict:
 INPROC_CHILD = r"""
 import cProfile, json, pstats, resource, sys, time
 mem_gb, n, sim, wall_cap = float(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
-density = float(sys.argv[5])
+density, stub = float(sys.argv[5]), sys.argv[6] == "stub"
 resource.setrlimit(resource.RLIMIT_AS, (int(mem_gb * 2**30),) * 2)
 from shoal import scenario as sc
 from shoal.launch import inproc, scaling, scenarios
@@ -134,6 +136,12 @@ base, _ = scenarios.load("paper-matlab-10")
 d = sc.to_dict(scaling.scaled(base, n, density)); d["run"]["max_sim_s"] = sim
 t0 = time.perf_counter()
 r = inproc.InprocRun(sc.from_dict(d), "bench", None, record=False)
+if stub:  # the runner and the world alone: vehicles that never act (idle hulls)
+    class Idle:
+        def handle(self, event, now):
+            return []
+    for a in r.adapters.values():
+        a.vehicle = Idle()
 t_init = time.perf_counter() - t0
 prof = cProfile.Profile()
 res = {"N": n, "init_s": t_init, "sim_s": 0.0, "wall_s": 0.0, "error": ""}
@@ -159,9 +167,11 @@ report()
 """
 
 
-def inproc(n: int, sim: float, wall_cap: float, mem_gb: float, density: float) -> dict:
+def inproc(n: int, sim: float, wall_cap: float, mem_gb: float, density: float,
+           stub: bool = False) -> dict:
     p = subprocess.run([sys.executable, "-c", INPROC_CHILD, str(mem_gb), str(n), str(sim),
-                        str(wall_cap), str(density)], capture_output=True, text=True,
+                        str(wall_cap), str(density), "stub" if stub else "real"],
+                       capture_output=True, text=True,
                        timeout=wall_cap + 600)
     last = [x for x in p.stdout.splitlines() if x.startswith("{")]
     if not last:
@@ -193,6 +203,9 @@ def main() -> int:
     a.add_argument("--density", type=float, default=2.0,
                    help="in-process: vehicles per m^2 relative to paper-matlab-10 (default 2:"
                         " at the paper's density 1000 random vehicles break Assumption 1)")
+    a.add_argument("--stub", nargs="*", type=int, default=[1000],
+                   help="in-process sizes also run with idle stub vehicles (runner + world "
+                        "alone)")
     a.add_argument("--out", default="runs/bench-scale")
     args = a.parse_args()
     print(f"machine: {os.cpu_count()} cores, load average "
@@ -216,11 +229,12 @@ def main() -> int:
                      "sim seen", "RSS/veh MB", "RSS max",
                      "PSS/veh MB", "world MB", "CPU s", "CPU/sim s", "lag p95 ms", "conv", "t_cvg",
                      "exit", "error"], rows))
-    if args.inproc and args.inproc_sizes:
+    if args.inproc and (args.inproc_sizes or args.stub):
         rows = []
-        for n in args.inproc_sizes:
-            r = inproc(n, args.inproc_sim, args.inproc_wall, args.mem_gb, args.density)
-            rows.append([str(n), fmt(r.get("init_s")), fmt(r.get("sim_s")), fmt(r.get("wall_s")),
+        sizes = [(n, False) for n in args.inproc_sizes] + [(n, True) for n in args.stub]
+        for n, stub in sizes:
+            r = inproc(n, args.inproc_sim, args.inproc_wall, args.mem_gb, args.density, stub)
+            rows.append([f"{n}{' stub' if stub else ''}", fmt(r.get("init_s")), fmt(r.get("sim_s")), fmt(r.get("wall_s")),
                          fmt(r.get("rtf"), "{:.2f}x"), fmt(r.get("rss_mb"), "{:.0f}"),
                          " ".join(f"{k} {v}" for k, v in (r.get("phases") or {}).items()),
                          "; ".join(r.get("top") or []), r.get("error", "")])
