@@ -28,7 +28,7 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   ``min(2, targets)`` planned neighbours is followed by the full scan.
 * **Outliers** (``strategy.outliers = "reject"``, default; a deviation): neighbours whose
   error vector is far from the median of the others' are left out of the update
-  (:func:`inliers`) - a neighbour still moving, or a misread id.
+  (:func:`.estimate.inliers`) - a neighbour still moving, or a misread id.
 * **Far steps** (``strategy.step = "estimate"``, default; a deviation).  eq. 6 moves at
   most half the error a loop (beta <= 0.5) and each loop costs a scan; while the undamped
   estimate ``error`` is longer than ``FAR_EPS`` x eps_tr the loop moves by it (plus the
@@ -39,7 +39,7 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   know the rocks) is unreachable: the obstacle term of eq. 6 balances the pull, the
   undamped error never falls below ``eps_tr`` and the paper's loop would escape and come
   back forever.  When the estimated slot lies within ``2 r`` of an obstacle point the loop
-  moves (undamped) to :func:`free_goal`, the free spot nearest the slot on the way to it,
+  moves (undamped) to :func:`.estimate.free_goal`, the free spot nearest the slot on the way to it,
   and stops when that move is below ``eps_tr``, made no new best error in ``STUCK_LOOPS``
   loops, or was cut short by the obstacle: *arrived, slot blocked* (logged,
   ``ctx.slot_blocked``).  Moves of a loop are watched with a clearance of one hull
@@ -48,16 +48,17 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
 * **Mean stop** (``strategy.stop_rule = "mean"``, default; a deviation).  The bounded rule
   (docs/adwcc.md) needs one loop's undamped estimate below ``eps_tr``; with +-10 % image
   noise a loop's estimate jitters by about that much, so the loop could run on at its noise
-  floor.  "mean" also stops when the mean of the last ``estimate.FIX_LOOPS`` (>= 2) estimates, each
-  carried along by the moves since, is below ``eps_tr``.
+  floor.  "mean" also stops when the mean of the last ``estimate.FIX_LOOPS`` (>= 2)
+  estimates, each carried along by the (small) moves since, is below ``eps_tr``
+  (:class:`.estimate.Fixes`).
 * **No progress.**  The loop is *stuck* when two consecutive moves were cut short (blocked
   or hampered before half the step), or when, with an obstacle within ``2 clearance``, a
-  slot not blocked and the estimate longer than ``FAR_EPS`` x eps_tr, the error estimate ``|error|`` made no new best (by 10 %) in
-  ``STUCK_LOOPS`` loops, or when, with an obstacle near, steps longer than ``2 eps_tr``
+  slot not blocked and the estimate longer than ``FAR_EPS`` x eps_tr, the error estimate
+  ``|error|`` made no new best (by 10 %) in ``STUCK_LOOPS`` loops, or when, with an obstacle near, steps longer than ``2 eps_tr``
   flipped direction back and forth twice (shorter ones are the noise floor; in open water a
   flip is noise too, and following a boundary could not help).  Then it *escapes*
   (:func:`.detour.escape`) and resumes the loop.
-* **Settle** (``strategy.settle = "adwcc"``; a deviation, off by default).  In the paper
+* **Settle** (``strategy.settle = "adwcc"``, default; a deviation).  In the paper
   an unhampered vehicle ends at its dead-reckoned slot, carrying its movement error
   (``noise.move``: +-10 % of the leg).  With settle it runs the ADWCC loop too, once every
   member near its slot should have ended its leg (:func:`transit_all_s`, from the plan's
