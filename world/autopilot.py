@@ -120,8 +120,13 @@ class Autopilots:
         self.changed.add(k)
 
     def status(self, k: int) -> wire.Autopilot:
+        """The report of hull ``k``.  Progress along the commanded heading is negative when
+        the hull was pushed back (a current, a collision); the report says 0 then, since
+        ``travelled_m`` is a distance made good (wire.Dist >= 0) — a negative value would
+        make every receiver drop the whole Sense as invalid."""
         return wire.Autopilot(seq=int(self.seq[k]), state=self.state[k],
-                              travelled_m=float(self.travelled[k]), reason=self.reason[k])
+                              travelled_m=max(0.0, float(self.travelled[k])),
+                              reason=self.reason[k])
 
     # ------------------------------------------------------------------ control
     def true_target(self, compass_offset: np.ndarray) -> np.ndarray:

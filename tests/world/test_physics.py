@@ -193,3 +193,21 @@ def test_a_cross_current_within_thrust_is_compensated_on_track_and_at_hold():
     for _ in range(400):   # 20 s holding against the current
         w.step()
     assert np.linalg.norm(w.physics.pos[0] - held) < 0.1
+
+
+def test_autopilot_reports_are_always_valid_on_the_wire_even_when_pushed_back():
+    """A hull pushed backwards has negative progress; its report must still decode."""
+    import numpy as np
+    from shoal.world.autopilot import Autopilots
+
+    from shoal import wire
+
+    ap = Autopilots.__new__(Autopilots)
+    ap.seq = np.array([3])
+    ap.state = ["running"]
+    ap.travelled = np.array([-0.25])
+    ap.reason = [""]
+    report = ap.status(0)
+    assert report.travelled_m == 0.0
+    sense = wire.Sense(dst=1, t=1.0, compass_deg=0.0, autopilot=report)
+    assert wire.decode(wire.encode(sense), wire.Sense) == sense
