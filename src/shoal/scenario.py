@@ -108,6 +108,9 @@ class Strategy(_S):
     #: "reject": a loop leaves out neighbours whose error vector is far from the others'
     #: median (still moving, misread); "keep": all, as eq. 6 (docs/performance.md)
     outliers: Literal["keep", "reject"] = "reject"
+    #: a loop's scan: "stop" = turn, stop, frame at each heading (Alg. 2); "sweep" = frames
+    #: while turning through them (docs/performance.md)
+    scan_motion: Literal["stop", "sweep"] = "sweep"
 
 
 class Run(_S):
