@@ -6,7 +6,7 @@ Runs ``shoal run --inproc`` (one process, virtual clock: deterministic, fast) fo
 * ``improved``: the scenario defaults;
 * ``paper``: every vehicle option back to the paper's reading (beta paper, ADWCC loops
   from the obstacle, 24-frame scans, damped steps, the bounded stop, no settle, all
-  neighbours kept);
+  neighbours kept, stop-and-shoot scans);
 * ``-X``: the defaults with only option X back to the paper's value;
 and prints, per scenario and configuration, over the seeds: runs converged, mean t_cvg,
 mean t_cvg / t_lb, and the worst distance / angle errors (Table-1 metrics).
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 PAPER = {"beta": "paper", "hampered": "adwcc", "loop_scan": "full", "step": "adwcc",
-         "stop_rule": "bounded", "settle": "none", "outliers": "keep"}
+         "stop_rule": "bounded", "settle": "none", "outliers": "keep", "scan_motion": "stop"}
 NAMES = ["paper-blender-6", "paper-matlab-10", "open-water-10", "reef-10"]
 
 

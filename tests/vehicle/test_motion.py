@@ -160,11 +160,12 @@ def test_slot_on_a_rock_is_approached_and_reported_blocked():
     assert dist_to_slot(h, plan) < rock[2] + 1.2  # by the rock, not somewhere else
 
 
-@pytest.mark.parametrize("seed", [3, 4])
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
 def test_settle_corrects_the_movement_error_of_dead_reckoning(seed):
     """+-30 % movement error: the paper's hybrid ends where dead reckoning puts each vehicle;
     with settle every vehicle loops once the legs near it should be over, and the formation
-    ends within a few eps_tr of its shape."""
+    ends within 2 eps_tr of its shape (each vehicle stops when the neighbours it sees agree;
+    one that stops before a neighbour's last move keeps that offset: not zero)."""
     from test_swarm import ALGO as SWARM_ALGO
     from test_swarm import formation_error, make
 
@@ -178,4 +179,4 @@ def test_settle_corrects_the_movement_error_of_dead_reckoning(seed):
         if settle == "adwcc":
             assert all(h.vehicles[v].ctx.loops >= 1 for v in h.ids)
     eps = scenario.eps_tr(sc)
-    assert errs["adwcc"] < 3 * eps and errs["adwcc"] < 0.5 * errs["none"], errs
+    assert errs["adwcc"] < 2 * eps and errs["adwcc"] < 0.6 * errs["none"], errs

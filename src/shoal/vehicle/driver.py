@@ -10,6 +10,9 @@ and camera frames that come back in ``Sense`` messages:
   watch and, unless the watch says stop, the next ``Frame`` is requested; ends with the
   ``Go``'s final report, or - after the driver sent ``Stop`` - with the final report of
   either the ``Go`` or the ``Stop``.
+* ``Sweep``: a ``TurnTo`` per heading, in turn, each once the previous one is final, and a
+  ``Frame`` whenever none is in flight; ends with the frames (ok or not) once the last
+  turn is final and the frame in flight then has come back.
 * ``Wait``: answered with the sim time once its deadline passed (at once for 0 s).
 * A request unanswered past its deadline (sim time) is re-issued (turn, frame) or ended as
   ``timeout`` (move, after a ``Stop``), and counted.
@@ -26,7 +29,7 @@ import numpy as np
 from shoal import wire
 from shoal.scenario import Scenario
 
-from .primitives import Move, MoveResult, Request, Snap, Turn, Wait
+from .primitives import Move, MoveResult, Request, Snap, Sweep, Turn, Wait
 
 FINAL = ("done", "blocked", "stopped")
 SLACK_S = 5.0
@@ -43,6 +46,9 @@ class _Wait:
     travelled: float = 0.0
     hampered: bool = False
     odo0: tuple[float, float] = (0.0, 0.0)
+    step: int = 0  # sweep: index of the current heading
+    frames: list | None = None  # sweep: frames so far
+    turned: bool = False  # sweep: the last turn is final
 
 
 class Driver:
@@ -107,6 +113,13 @@ class Driver:
             o = self._odo()
             self._wait = _Wait("move", seq, req, dl, odo0=(float(o[0]), float(o[1])))
             self._wait.frame_seq = self._send(wire.Frame())
+        elif isinstance(req, Sweep):
+            if not req.headings_deg:
+                self._step([])
+                return
+            seq = self._send(wire.TurnTo(heading_deg=float(req.headings_deg[0]) % 360.0))
+            self._wait = _Wait("sweep", seq, req, self.now + turn_s + SLACK_S, frames=[])
+            self._wait.frame_seq = self._send(wire.Frame())
         elif isinstance(req, Wait):
             if req.seconds <= 0:
                 self._step(self.now)
@@ -133,7 +146,13 @@ class Driver:
 
     def _on_frame(self, f: wire.CameraFrame) -> None:
         w = self._wait
-        if w.kind == "snap" and f.seq == w.seq:
+        if w.kind == "sweep" and f.seq == w.frame_seq:
+            w.frames.append(f)
+            if w.turned:
+                self._finish(w.frames)
+            else:
+                w.frame_seq = self._send(wire.Frame())
+        elif w.kind == "snap" and f.seq == w.seq:
             self._finish(f)
         elif w.kind == "move" and f.seq == w.frame_seq and w.stop_seq is None:
             watch = w.req.watch
@@ -145,7 +164,9 @@ class Driver:
 
     def _on_autopilot(self, ap: wire.Autopilot) -> None:
         w = self._wait
-        if w.kind == "turn" and ap.seq == w.seq and ap.state in FINAL:
+        if w.kind == "sweep" and ap.seq == w.seq and ap.state in FINAL and not w.turned:
+            self._sweep_next(w)
+        elif w.kind == "turn" and ap.seq == w.seq and ap.state in FINAL:
             self._finish(ap)
         elif w.kind == "move":
             if ap.seq == w.seq:
@@ -154,6 +175,20 @@ class Driver:
                     self._finish(MoveResult(ap.state, self._moved(w), w.hampered))
             elif w.stop_seq is not None and ap.seq == w.stop_seq and ap.state in FINAL + ("idle",):
                 self._finish(MoveResult("stopped", self._moved(w), w.hampered))
+
+    def _sweep_next(self, w: _Wait) -> None:
+        """The current turn of a sweep is final: the next heading, or wait for the frame."""
+        hs = w.req.headings_deg
+        w.step += 1
+        if w.step < len(hs):
+            w.seq = self._send(wire.TurnTo(heading_deg=float(hs[w.step]) % 360.0))
+            w.deadline = self.now + 180.0 / self.sc.vehicle.yaw_rate_deg_s + SLACK_S
+            self._arm(w.deadline)
+        else:
+            w.turned = True
+            w.deadline = self.now + self.sc.camera.frame_interval_s + \
+                self.sc.camera.latency_s + SLACK_S
+            self._arm(w.deadline)
 
     def on_deadline(self, now: float) -> None:
         self.now = now
@@ -166,6 +201,14 @@ class Driver:
             self._finish(now)
             return
         self.timeouts += 1
+        if w.kind == "sweep":  # a lost turn report or frame: go on without it
+            if w.turned:
+                self._finish(w.frames)
+            else:
+                self._sweep_next(w)
+                if not w.turned:
+                    w.frame_seq = self._send(wire.Frame())
+            return
         if w.kind == "move":
             if w.stop_seq is None:
                 self._send(wire.Stop())

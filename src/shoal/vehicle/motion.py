@@ -26,6 +26,9 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   the ``SECTOR_TARGETS`` nearest expected neighbours in camera range and the direction it
   is about to move in (:func:`.scan.sector_headings`); a sector scan that sees fewer than
   ``min(2, targets)`` planned neighbours is followed by the full scan.
+* **Sweeps** (``strategy.scan_motion = "sweep"``, default; a deviation): a loop's scan
+  turns through its headings without stopping and takes frames all the way
+  (:func:`.scan.scan`), instead of turn - report - frame at each heading.
 * **Outliers** (``strategy.outliers = "reject"``, default; a deviation): neighbours whose
   error vector is far from the median of the others' are left out of the update
   (:func:`.estimate.inliers`) - a neighbour still moving, or a misread id.
@@ -49,8 +52,9 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   (docs/adwcc.md) needs one loop's undamped estimate below ``eps_tr``; with +-10 % image
   noise a loop's estimate jitters by about that much, so the loop could run on at its noise
   floor.  "mean" also stops when the mean of the last ``estimate.FIX_LOOPS`` (>= 2)
-  estimates, each carried along by the (small) moves since, is below ``eps_tr``
-  (:class:`.estimate.Fixes`).
+  estimates, each carried along by the (small) moves since, is below ``eps_tr`` and the
+  latest alone below ``MEAN_LAST`` x eps_tr (:class:`.estimate.Fixes`; two estimates
+  pointing different ways average to little when the neighbours moved in between).
 * **No progress.**  The loop is *stuck* when two consecutive moves were cut short (blocked
   or hampered before half the step), or when, with an obstacle within ``2 clearance``, a
   slot not blocked and the estimate longer than ``FAR_EPS`` x eps_tr, the error estimate
@@ -91,6 +95,7 @@ SECTOR_TARGETS = 4
 OUTLIER_FLOOR = 0.3  # x d_e: an e_ij closer than this to the median is never an outlier
 SETTLE_SPEED = 0.9  # x max_speed: the pace of a leg assumed by the settle wait
 SETTLE_MARGIN_S = 2.0
+MEAN_LAST = 1.5  # x eps_tr: the mean stop also wants the latest estimate this close
 FAR_EPS = 3.0  # x eps_tr: beyond, strategy.step "estimate" moves by the undamped estimate
 SECTOR_RANGE = 0.8  # x camera range: neighbours expected farther are not aimed at
 
@@ -193,6 +198,7 @@ def loop_scan(ctx: MotionContext, valid, expected: dict, est: np.ndarray | None
     way to the slot) the sectors of the expected neighbours, completed by the full scan
     when it sees too few of them (module doc)."""
     sc = ctx.sc
+    sweep = sc.strategy.scan_motion == "sweep"
     if sc.strategy.loop_scan == "sector" and est is not None:
         exp = np.asarray(list(expected.values()), dtype=float).reshape(-1, 2) + est
         d = np.hypot(exp[:, 0], exp[:, 1])
@@ -204,15 +210,15 @@ def loop_scan(ctx: MotionContext, valid, expected: dict, est: np.ndarray | None
         if len(pick):
             h0 = ctx.compass()
             hs = sector_headings(aims, sc.camera.hfov_deg, h0)
-            s = yield from scan(ctx.me, valid, h0, heads=hs)
+            s = yield from scan(ctx.me, valid, h0, heads=hs, sweep=sweep)
             ctx.frames += len(hs)
             ctx.log.append(f"loop {ctx.loops}: sector scan of {len(hs)} frames "
                            f"{[round(h) for h in hs]} from {h0:.0f}")
             if len(_measure(ctx, s)) >= min(2, len(pick)):
                 return s
             ctx.log.append(f"loop {ctx.loops}: sector scan saw {len(s.neighbours)}, full scan")
-    s = yield from scan(ctx.me, valid, ctx.compass())
-    ctx.frames += 24
+    s = yield from scan(ctx.me, valid, ctx.compass(), sweep=sweep)
+    ctx.frames += s.frames_ok + s.retries if sweep else 24
     return s
 
 
@@ -255,7 +261,7 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
             est = np.asarray(u.error, dtype=float)
             blocked = blocked_slot(obst, est, r)
             mean = fixes.add(est) if sc.strategy.stop_rule == "mean" else None
-            if u.stop or (mean is not None and mean < eps):
+            if u.stop or (mean is not None and mean < eps and err < MEAN_LAST * eps):
                 ctx.last_error = err if u.stop else mean
                 ctx.log.append(f"loop {ctx.loops}: stop, err {err:.3f} mean {mean} "
                                f"sees {list(u.neighbours)}")

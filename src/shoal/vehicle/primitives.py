@@ -10,6 +10,9 @@ stays sans-IO (it turns a request into ``SendCmd`` actions and waits for the mat
 * ``Snap()``      -> the :class:`shoal.wire.CameraFrame` of a ``Frame``
 * ``Move(d, h, watch)`` -> :class:`MoveResult`; while the ``Go`` runs the machine keeps
   requesting frames and calls ``watch(frame, travelled_m)``; True stops the move.
+* ``Sweep(hs)``   -> the list of :class:`shoal.wire.CameraFrame` taken while turning through
+  the headings ``hs`` one after the other, a ``Frame`` requested as soon as the previous
+  one arrived (frames while turning: no stop at each heading).
 * ``Wait(s)``     -> the sim time (float) once ``s`` seconds have passed (``Wait(0)`` is
   answered at once: the procedures' clock, sim time, never a wall clock).
 """
@@ -43,6 +46,11 @@ class Move:
 
 
 @dataclass(frozen=True, slots=True)
+class Sweep:
+    headings_deg: tuple[float, ...]
+
+
+@dataclass(frozen=True, slots=True)
 class Wait:
     seconds: float
 
@@ -57,7 +65,7 @@ class MoveResult:
     hampered: bool
 
 
-Request = Turn | Snap | Move | Wait
+Request = Turn | Snap | Move | Sweep | Wait
 
 
 def heading_of(v) -> float:

@@ -9,6 +9,12 @@ table ``{j: p_ij}`` in the compass-aligned frame, as the paper's ``{p_ij}``.
 
 A *sector scan* (``strategy.loop_scan = "sector"``, ADWCC loops only) takes frames at the
 headings of :func:`sector_headings` instead: the fewest that cover given bearings.
+
+A *sweep* (``strategy.scan_motion = "sweep"``, loop scans; a deviation from the paper's
+stop-and-shoot) turns through the headings without stopping and takes a frame whenever the
+previous one is back (every ``frame_interval_s``, ~6 deg apart at 30 deg/s): no turn /
+report / frame round trip per heading, which costs a reaction lag each in a real run.  A
+full sweep turns 345 deg counter-clockwise in three legs of 115 deg.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ import numpy as np
 
 from shoal import wire
 
-from .primitives import Request, Snap, Turn
+from .primitives import Request, Snap, Sweep, Turn
 
 STEP_DEG = 15.0
 FRAMES = 24
@@ -109,10 +115,31 @@ def sweep_order(heads: list[float], current_deg: float) -> list[float]:
     return best
 
 
+SWEEP_LEG_DEG = 115.0  # < 180: each TurnTo of a full sweep goes the intended way round
+
+
+def sweep_waypoints(current_deg: float, heads: list[float] | None) -> tuple[float, ...]:
+    """Headings a sweep turns through: a full turn (345 deg CCW in 115-deg legs) or the
+    given headings, in order."""
+    if heads is not None:
+        return tuple(float(h) % 360.0 for h in heads)
+    k0 = round((current_deg % 360.0) / STEP_DEG) * STEP_DEG
+    return tuple((k0 + a) % 360.0 for a in (SWEEP_LEG_DEG, 2 * SWEEP_LEG_DEG, 3 * SWEEP_LEG_DEG))
+
+
 def scan(me: int, valid: Collection[int], current_deg: float, retries: int = 2,
-         heads: list[float] | None = None) -> Generator[Request, object, ScanResult]:
-    """The scan procedure: yields Turn/Snap requests, returns the merged :class:`ScanResult`.
-    ``heads``: the headings to take frames at (default: the 24 of a full scan)."""
+         heads: list[float] | None = None, sweep: bool = False
+         ) -> Generator[Request, object, ScanResult]:
+    """The scan procedure: yields Turn/Snap (or one Sweep) requests, returns the merged
+    :class:`ScanResult`.  ``heads``: the headings to take frames at (default: the 24 of a
+    full scan); ``sweep``: frames while turning through them (module doc)."""
+    if sweep:
+        frames = yield Sweep(sweep_waypoints(current_deg, heads))
+        frames = [f for f in (frames or []) if isinstance(f, wire.CameraFrame)]
+        good = [f for f in frames if f.ok]
+        res = merge(good, me, valid)
+        return ScanResult(res.neighbours, res.sightings, res.obstacles, len(good), 0,
+                          len(frames) - len(good))
     good: list[wire.CameraFrame] = []
     missed = tries = 0
     for h in (headings(current_deg) if heads is None else heads):
