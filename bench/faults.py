@@ -2,7 +2,7 @@
 safely, losing nothing?  (docs/reliability.md has the measured table.)
 
     /work/venv/bin/python bench/faults.py [--seeds 20] [--proc-seeds 20] [--fuzz 100000]
-                                          [--kinds kill,loss,...] [--out DIR]
+                                          [--kinds kill,loss,...] [--out DIR [--resume]]
 
 Scenario: the tests' five-vehicle open-water swarm (tests/faults/conftest.py: heartbeat
 3 s, lost after 12 s, tolc-uncross).  Each seed moves the fault: victim ``seed % 5 + 1``,
@@ -81,16 +81,34 @@ def row(summary: dict, crashed: bool) -> dict:
             "hard_contact": bool(saf.get("contact_violations"))}
 
 
+def from_disk(kind: str, mode: str, seed: int, tmp: Path) -> dict | None:
+    """The row of a run already in ``tmp`` (``--resume``: a bench cut short keeps its runs)."""
+    path = tmp / (f"p-{kind}-{seed}" if mode == "processes" else f"{kind}-{seed}") / \
+        "summary.json"
+    if not path.exists():
+        return None
+    s = json.loads(path.read_text())
+    if "safety" not in s:
+        return None
+    crashed = s.get("crash") is not None if mode == "inproc" else any(
+        p["exit_code"] not in (0, None) and not p.get("expected") for p in s["processes"])
+    return row(s, crashed)
+
+
 def run_inproc(kind: str, seed: int, tmp: Path) -> dict:
     r = faults.run_inproc(scenario(seed, spec(kind, seed)), tmp / f"{kind}-{seed}")
     return row(r, r["crash"] is not None)
+
+
+PROC_RTF = [50.0]
 
 
 def run_proc(kind: str, seed: int, tmp: Path) -> dict:
     path = tmp / f"s{seed}.toml"
     path.write_text(SMALL.format(seed=seed))
     out = tmp / f"p-{kind}-{seed}"
-    argv = [*SHOAL, "run", str(path), "--out", str(out), "--progress", "never"]
+    argv = [*SHOAL, "run", str(path), "--out", str(out), "--progress", "never",
+            "--rtf", str(PROC_RTF[0])]
     for x in spec(kind, seed):
         argv += ["--fault", x]
     subprocess.run(argv, capture_output=True, text=True, timeout=600)
@@ -120,18 +138,28 @@ def main() -> int:
     p.add_argument("--proc-seeds", type=int, default=20, help="multi-process seeds per kind")
     p.add_argument("--kinds", default=",".join(KINDS))
     p.add_argument("--fuzz", type=int, default=0, metavar="N", help="one shoal fuzz run")
+    p.add_argument("--proc-rtf", type=float, default=50.0,
+                   help="real-time factor of the multi-process runs (default 50; lower it "
+                        "on a loaded machine: lost_after_s 12 is 0.24 s of wall time at 50)")
     p.add_argument("--out", default=None, help="keep the runs here (default: a temp dir)")
+    p.add_argument("--resume", action="store_true",
+                   help="reuse the runs already in --out (a bench cut short)")
     a = p.parse_args()
     kinds = [k for k in a.kinds.split(",") if k]
+    PROC_RTF[0] = a.proc_rtf
     tmp = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench-faults-"))
     tmp.mkdir(parents=True, exist_ok=True)
     rows: dict[tuple[str, str], list[dict]] = {}
     t0 = time.monotonic()
+    def get(kind, mode, seed, fn):
+        return (a.resume and from_disk(kind, mode, seed, tmp)) or fn(kind, seed, tmp)
+
     for kind in kinds:
-        rows[(kind, "inproc")] = [run_inproc(kind, seed, tmp) for seed in range(1, a.seeds + 1)]
+        rows[(kind, "inproc")] = [get(kind, "inproc", seed, run_inproc)
+                                  for seed in range(1, a.seeds + 1)]
         print(f"{kind} inproc done ({time.monotonic() - t0:.0f} s)", file=sys.stderr)
     for kind in (k for k in kinds if k in PROC_KINDS):
-        rows[(kind, "processes")] = [run_proc(kind, seed, tmp)
+        rows[(kind, "processes")] = [get(kind, "processes", seed, run_proc)
                                      for seed in range(1, a.proc_seeds + 1)]
         print(f"{kind} processes done ({time.monotonic() - t0:.0f} s)", file=sys.stderr)
     print(table({k: v for k, v in rows.items() if v}))

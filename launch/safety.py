@@ -137,6 +137,10 @@ def accounting(bus: dict, world_report: dict | None) -> dict:
            "unaccounted": unaccounted, "rx_unique": rx_unique, "rx_copies": dup,
            "duplicates": tr.get("duplicates"), "unexpected": unexpected,
            "vehicle_excess": excess, "lost": lost}
+    # a world that stopped itself at max_sim_s while the recorder lagged (load > cores)
+    # takes the messages still queued in its session with it: the record's tail is missing
+    t_rec = max((r.t for r in bus["rx"]), default=0.0)
+    out["record_gap_s"] = max(0.0, float((world_report or {}).get("sim_s") or 0.0) - t_rec)
     out["ok"] = lost == 0 and unexpected == 0 and not excess
     return out
 
