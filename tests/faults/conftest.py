@@ -45,12 +45,17 @@ def write_small(tmp_path: Path, seed: int) -> Path:
     return p
 
 
-def shoal_run(tmp_path: Path, seed: int, *extra: str, timeout: float = 150.0):
+#: real-time factor of the multi-process tests: at 25, lost_after_s (12 s) is 0.48 s of wall
+#: time, enough for a shared, loaded CI machine (at 50 overload caused spurious epochs)
+PROC_RTF = "25"
+
+
+def shoal_run(tmp_path: Path, seed: int, *extra: str, timeout: float = 240.0):
     """``shoal run`` of the small scenario as a real multi-process run; (rc, summary, out)."""
     out = tmp_path / f"run-{seed}"
     r = subprocess.run([*SHOAL, "run", str(write_small(tmp_path, seed)), "--out", str(out),
-                        "--progress", "never", *extra], capture_output=True, text=True,
-                       timeout=timeout)
+                        "--progress", "never", "--rtf", PROC_RTF, *extra],
+                       capture_output=True, text=True, timeout=timeout)
     summary = json.loads((out / "summary.json").read_text()) \
         if (out / "summary.json").exists() else None
     return r, summary, out
