@@ -45,7 +45,8 @@ def main() -> int:
     p.add_argument("names", nargs="*", default=NAMES)
     p.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3, 4])
     p.add_argument("--controller", default="hybrid")
-    p.add_argument("--only", nargs="*", help="configurations to run (default: all)")
+    p.add_argument("--only", default="", help="comma-separated configurations to run, e.g. "
+                   "--only=improved,-settle (default: all)")
     p.add_argument("--out", default="runs/ablation")
     a = p.parse_args()
     runs = _runs()
@@ -54,7 +55,7 @@ def main() -> int:
     print(head)
     for name in a.names:
         for cfg, over in configs().items():
-            if a.only and cfg not in a.only:
+            if a.only and cfg not in a.only.split(","):
                 continue
             extra = [x for k, v in over.items() for x in ("--set", f"strategy.{k}={v}")]
             res = [runs.one(name, a.controller, sd, None,
