@@ -41,9 +41,10 @@ def test_kill_any_vehicle_survivors_rebuild_with_n_minus_1(run_small, seed, vict
     killed = procs[f"agent-{victim}"]
     assert killed["exit_code"] == -9 and killed["expected"] == "fault kill"
     assert all(p["exit_code"] == 0 for name, p in procs.items() if name != f"agent-{victim}")
-    before = [m for topic, m, _, _ in recorder.read(out / "run.mcap")
-              if topic.endswith(f"agent/{victim}/status") and m.ord is not None]
-    assert before and before[-1].epoch == 0  # it had planned: a rebuild, not a late start
+    mine = [m.t for topic, m, _, _ in recorder.read(out / "run.mcap")
+            if topic.endswith(f"agent/{victim}/status")]
+    kill_t = next(f["t"] for f in s["faults"] if f.get("kind") == "kill")
+    assert mine and min(mine) < kill_t and max(mine) <= kill_t + 3.0  # alive, then silent
 
 
 @pytest.mark.parametrize("seed, victim, kill_at", [(1, 2, 30), (2, 4, 30), (3, 4, None)])
