@@ -180,3 +180,19 @@ def test_settle_corrects_the_movement_error_of_dead_reckoning(seed):
             assert all(h.vehicles[v].ctx.loops >= 1 for v in h.ids)
     eps = scenario.eps_tr(sc)
     assert errs["adwcc"] < 2 * eps and errs["adwcc"] < 0.6 * errs["none"], errs
+
+
+@pytest.mark.parametrize("loop_scan", ["full", "sector"])
+def test_a_free_slot_next_to_a_rock_is_reached(loop_scan):
+    """The slot is 0.7 m from a rock: inside the obstacle term's reach (2 r = 1.1 m) but
+    free.  The push must not hold the vehicle at an equilibrium short of eps_tr (seen:
+    paper-blender-6 seed 3 with full scans looped 109 times at 0.3 m)."""
+    sx, sy = 3.5, -6.06
+    rock = (sx + 0.7 + 0.4, sy, 0.4)
+    sc, h, plan = setup((sx - 2.5, sy - 2.0), circles=[rock], loop_scan=loop_scan,
+                        hampered="adwcc")
+    h.adopt(ME, plan, loop="adwcc")
+    h.run(1500, stop=lambda h: h.vehicles[ME].phase == "arrived")
+    v = h.vehicles[ME]
+    assert v.outcome == "arrived" and not v.ctx.slot_blocked, v.ctx.log
+    assert dist_to_slot(h, plan) < scenario.eps_tr(sc) and v.ctx.loops <= 10, v.ctx.log

@@ -42,10 +42,12 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   know the rocks) is unreachable: the obstacle term of eq. 6 balances the pull, the
   undamped error never falls below ``eps_tr`` and the paper's loop would escape and come
   back forever.  When the estimated slot lies within ``2 r`` of an obstacle point the loop
-  moves (undamped) to :func:`.estimate.free_goal`, the free spot nearest the slot on the way to it,
-  and stops when that move is below ``eps_tr``, made no new best error in ``STUCK_LOOPS``
-  loops, or was cut short by the obstacle: *arrived, slot blocked* (logged,
-  ``ctx.slot_blocked``).  Moves of a loop are watched with a clearance of one hull
+  moves (undamped) to :func:`.estimate.free_goal`, the free spot nearest the slot on the way
+  to it (the slot itself when the straight way keeps the standoff: the obstacle term, whose
+  reach 2 r exceeds the standoff, would otherwise hold the vehicle off a reachable slot at
+  an equilibrium short of ``eps_tr``), and stops when that move is below ``eps_tr``, made
+  no new best error in ``STUCK_LOOPS`` loops, or was cut short by the obstacle: *arrived,
+  slot blocked* (logged, ``ctx.slot_blocked``).  Moves of a loop are watched with a clearance of one hull
   length (not ``strategy.clearance_m``): the loop must be able to come close to a rock by
   its slot; the obstacle term keeps it off.
 * **Mean stop** (``strategy.stop_rule = "mean"``, default; a deviation).  The bounded rule
@@ -268,12 +270,13 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
                 return "arrived"
             if far_steps and err > FAR_EPS * eps:  # far: the undamped estimate
                 step = est + np.asarray(u.obstacle_push, dtype=float)
-            if blocked:  # aim at the best reachable spot instead (module doc)
+            if blocked:  # a rock by the slot (module doc)
                 goal = free_goal(s.obstacles, est, standoff)
+                clear = not bool(np.any(goal != est))
                 # the slot, not the way to it: the free spot lies by the slot
-                blocked = bool(np.any(goal != est)) and \
-                    float(np.hypot(*(goal - est))) < 2 * r + standoff
-                step = goal if blocked else step
+                blocked = not clear and float(np.hypot(*(goal - est))) < 2 * r + standoff
+                if clear or blocked:  # straight to it: the way keeps the standoff, and the
+                    step = goal  # obstacle term would hold the vehicle off a free slot
         ctx.last_error = err
         ctx.log.append(f"loop {ctx.loops}: sees {list(u.neighbours)} err {err:.3f} "
                        f"step {float(np.hypot(*step)):.3f}" + (" slot blocked" if blocked else ""))
