@@ -35,6 +35,8 @@ import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 VERSION = 1
 TAB, HB, EPOCH, JOIN = 1, 2, 3, 4
 KIND_NAMES = {TAB: "tab", HB: "hb", EPOCH: "epoch", JOIN: "join"}
@@ -136,15 +138,16 @@ def quantise(v: float) -> float:
 
 
 def bits(flags: Sequence[bool]) -> bytes:
-    out = bytearray((len(flags) + 7) // 8)
-    for k, f in enumerate(flags):
-        if f:
-            out[k >> 3] |= 1 << (k & 7)
-    return bytes(out)
+    """Bit ``k`` of the result is ``flags[k]`` (little-endian bit order within each byte)."""
+    return np.packbits(np.asarray(flags, dtype=bool), bitorder="little").tobytes()
 
 
 def unbits(data: bytes, n: int) -> tuple[bool, ...]:
-    return tuple(bool(data[k >> 3] >> (k & 7) & 1) for k in range(n))
+    """The first ``n`` bits of ``data`` (inverse of :func:`bits`); IndexError if too short."""
+    if n > 8 * len(data):
+        raise IndexError(f"{n} bits from {len(data)} bytes")
+    return tuple(np.unpackbits(np.frombuffer(data, dtype=np.uint8), count=n,
+                               bitorder="little").astype(bool).tolist())
 
 
 def entries_per_fragment(max_bytes: int) -> int:
@@ -161,17 +164,24 @@ def best_age_bits(nroster: int, max_bytes: int) -> int:
 
 
 def pack(values: Sequence[int], width: int) -> bytes:
-    """Little-endian bit packing of ``width``-bit values (width 1, 2 or 4)."""
-    out = bytearray((len(values) * width + 7) // 8)
-    for k, v in enumerate(values):
-        pos = k * width
-        out[pos >> 3] |= (int(v) & ((1 << width) - 1)) << (pos & 7)
-    return bytes(out)
+    """Little-endian bit packing of ``width``-bit values (width 1, 2 or 4): value ``k``
+    occupies bits ``k * width .. k * width + width - 1``, least significant bit first."""
+    if width not in (1, 2, 4):
+        raise ValueError(f"width must be 1, 2 or 4, not {width}")
+    v = np.asarray(values, dtype=np.int64).reshape(-1) & ((1 << width) - 1)
+    planes = (v[:, None] >> np.arange(width)) & 1  # value k's bits, least significant first
+    return np.packbits(planes.astype(np.uint8).reshape(-1), bitorder="little").tobytes()
 
 
 def unpack(data: bytes, n: int, width: int) -> tuple[int, ...]:
-    mask = (1 << width) - 1
-    return tuple(data[(k * width) >> 3] >> ((k * width) & 7) & mask for k in range(n))
+    """The first ``n`` ``width``-bit values of ``data`` (inverse of :func:`pack`)."""
+    if width not in (1, 2, 4):
+        raise ValueError(f"width must be 1, 2 or 4, not {width}")
+    if n * width > 8 * len(data):
+        raise IndexError(f"{n} values of {width} bits from {len(data)} bytes")
+    b = np.unpackbits(np.frombuffer(data, dtype=np.uint8), count=n * width, bitorder="little")
+    vals = b.reshape(n, width).astype(np.int64) << np.arange(width)
+    return tuple(vals.sum(axis=1).tolist())
 
 
 def epoch_size(max_id: int) -> int:
@@ -240,9 +250,8 @@ def encode_epoch(epoch: Epoch, roster: Sequence[int]) -> bytes:
     roster = sorted({_check_id(v, "member") for v in roster})
     if not roster or roster[0] < 1:
         raise ValueError("a roster holds ids >= 1")
-    flags = [False] * roster[-1]
-    for v in roster:
-        flags[v - 1] = True
+    flags = np.zeros(roster[-1], dtype=bool)
+    flags[np.asarray(roster) - 1] = True
     bm = bits(flags)
     if len(bm) > 255:
         raise ValueError("roster bitmap exceeds 255 bytes")
@@ -303,7 +312,8 @@ def _dec_epoch(body: bytes) -> EpochAnnounce:
     bm = body[_EPOCH_HEAD.size:]
     if len(bm) != nb:
         raise ValueError("bad roster")
-    roster = tuple(k + 1 for k, f in enumerate(unbits(bm, 8 * nb)) if f)
+    roster = tuple((np.flatnonzero(np.unpackbits(np.frombuffer(bm, dtype=np.uint8),
+                                                 bitorder="little")) + 1).tolist())
     if not roster or ec not in roster:
         raise ValueError("a roster must be non-empty and hold its coordinator")
     return EpochAnnounce((en, ec), roster)

@@ -1,15 +1,22 @@
 """Who is alive, who coordinates, which epoch is newer (heartbeats, loss, rejoin).
 
 A vehicle learns that a peer is gone only from the channel: its packets stop arriving.
-Each vehicle keeps, for every member ``v``, an upper bound on the age of the freshest
-evidence that ``v`` was alive: ``now - last packet heard from v`` (direct), or, from a
-heartbeat of ``k`` heard at ``t`` reporting ``v`` in age bucket ``b``, ``(b + 1) * res +
-(now - t)`` (``res = lost_after_s / 2**age_bits``).  It advertises its own bounds in its
-heartbeats, so liveness travels any number of hops: a vehicle out of acoustic range of a
-peer still sees it alive through the chain between them.  Every hop can only *add* age
-(buckets round up, time passes), so a dead vehicle cannot be kept alive by a cycle of
-reports; it is declared lost (bound >= ``lost_after_s``) after at most ``lost_after_s``
-plus one bucket per hop.
+Each vehicle keeps, for every member ``v``, one number: ``evidence[v]``, the latest sim
+time at which ``v`` is known to have been alive.  It comes from a packet heard from ``v``
+(``t``), or from a heartbeat of ``k`` heard at ``t`` reporting ``v`` in age bucket ``b``
+(``t - (b + 1) * res``, ``res = lost_after_s / 2**age_bits``), and is the maximum over
+everything heard so far.  The bound on the age of the freshest evidence is then
+``now - evidence[v]``.  It advertises its own bounds in its heartbeats, so liveness travels
+any number of hops: a vehicle out of acoustic range of a peer still sees it alive through
+the chain between them.  Every hop can only *add* age (buckets round up, time passes), so a
+dead vehicle cannot be kept alive by a cycle of reports; it is declared lost (bound >=
+``lost_after_s``) after at most ``lost_after_s`` plus one bucket per hop.
+
+Keeping one number per member (instead of every source's latest report) is O(N) memory and
+O(1) per query.  It is never staler than the minimum over each source's latest report, and
+may be fresher: an older report that claimed fresher evidence than the source's newest one
+(a bucket rounded up, a hop dropped) stays a valid bound, because "alive at t" does not
+expire.  docs/scaling.md ("In-process") measures why this matters at 1000 vehicles.
 
 Roster changes are never decided by everybody: the *coordinator* - the lowest live member
 of the current epoch in this vehicle's view - opens a new epoch ``(n + 1, coordinator)``
@@ -19,8 +26,9 @@ coordinators that both act (a partition) produce distinct, ordered epochs.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Sequence
+
+import numpy as np
 
 from .acoustic import Epoch
 
@@ -36,43 +44,80 @@ def newer(a: Epoch, b: Epoch) -> bool:
 
 
 class Membership:
-    """Liveness bookkeeping of one vehicle (times are sim seconds)."""
+    """Liveness bookkeeping of one vehicle (times are sim seconds).
 
-    def __init__(self, me: int, lost_after_s: float):
-        self.me = me
+    ``evidence`` is indexed by vehicle id (grown on demand; ``-inf``: never any evidence).
+    Rosters passed as the same tuple object again reuse their index array.
+    """
+
+    def __init__(self, me: int, lost_after_s: float, size: int = 0):
+        self.me = int(me)
         self.lost_after_s = float(lost_after_s)
         self.last_heard: dict[int, float] = {}
-        self._reports: dict[int, tuple[float, dict[int, float]]] = {}
+        self.evidence = np.full(max(int(size), self.me) + 1, -np.inf)
+        self._key: object = None
+        self._idx = np.zeros(0, dtype=np.intp)
 
+    # ---------------------------------------------------------------- plumbing
+    def _grow(self, top: int) -> None:
+        if top >= len(self.evidence):
+            ev = np.full(max(top + 1, 2 * len(self.evidence)), -np.inf)
+            ev[:len(self.evidence)] = self.evidence
+            self.evidence = ev
+
+    def _index(self, roster: Iterable[int]) -> np.ndarray:
+        """The ids of ``roster`` as an index array (cached for the same tuple object)."""
+        if roster is self._key:
+            return self._idx
+        idx = np.fromiter(roster, dtype=np.intp)
+        if idx.size:
+            if idx.min() < 0:
+                raise ValueError("vehicle ids are >= 0")
+            self._grow(int(idx.max()))
+        if isinstance(roster, tuple):
+            self._key, self._idx = roster, idx
+        return idx
+
+    def _ages(self, idx: np.ndarray, now: float) -> np.ndarray:
+        age = now - self.evidence[idx]
+        age[idx == self.me] = 0.0
+        return age
+
+    # ---------------------------------------------------------------- evidence in
     def heard(self, src: int, now: float) -> None:
         if src != self.me:
             self.last_heard[src] = max(now, self.last_heard.get(src, now))
+            self._grow(src)
+            self.evidence[src] = max(self.evidence[src], now)
 
     def report(self, src: int, now: float, roster: Sequence[int], ages: Sequence[int],
                age_bits: int) -> None:
-        """``src``'s heartbeat: its age bucket of every roster member."""
+        """``src``'s heartbeat: its age bucket of every roster member (top: none)."""
         if not age_bits or src == self.me:
             return
+        idx = self._index(roster)
+        b = np.asarray(ages, dtype=np.int64)
+        if b.shape != idx.shape:
+            raise ValueError(f"{b.size} ages for a roster of {idx.size}")
         res, top = self.lost_after_s / 2 ** age_bits, 2 ** age_bits - 1
-        self._reports[src] = (now, {v: (b + 1) * res for v, b in zip(roster, ages, strict=True)
-                                    if b < top and v != src})
+        keep = (b < top) & (idx != src)
+        sel = idx[keep]
+        self.evidence[sel] = np.maximum(self.evidence[sel], now - (b[keep] + 1) * res)
 
     def grace(self, members: Iterable[int], now: float) -> None:
         """Give every member a full ``lost_after_s`` from ``now`` (a new epoch starts)."""
+        members = tuple(members)
         for v in members:
             self.last_heard[v] = max(now, self.last_heard.get(v, now))
+        idx = self._index(members)
+        self.evidence[idx] = np.maximum(self.evidence[idx], now)
 
+    # ---------------------------------------------------------------- queries
     def age(self, v: int, now: float) -> float:
         """Upper bound on the age of the freshest evidence that ``v`` is alive (inf: none)."""
         if v == self.me:
             return 0.0
-        t = self.last_heard.get(v)
-        best = now - t if t is not None else math.inf
-        for t_rep, ages in self._reports.values():
-            ub = ages.get(v)
-            if ub is not None:
-                best = min(best, ub + now - t_rep)
-        return best
+        return float(now - self.evidence[v]) if 0 <= v < len(self.evidence) else float("inf")
 
     def direct(self, v: int, now: float, window: float) -> bool:
         t = self.last_heard.get(v)
@@ -86,16 +131,22 @@ class Membership:
         if not age_bits:
             return ()
         res, top = self.lost_after_s / 2 ** age_bits, 2 ** age_bits - 1
-        return tuple(min(top, int(self.age(v, now) // res)) if self.age(v, now) < math.inf
-                     else top for v in roster)
+        age = np.minimum(self._ages(self._index(roster), now), 2.0 * self.lost_after_s)
+        return tuple(np.minimum(top, age // res).astype(np.int64).tolist())
+
+    def _alive_mask(self, roster: Iterable[int], now: float) -> tuple[np.ndarray, np.ndarray]:
+        idx = self._index(roster)
+        return idx, self._ages(idx, now) < self.lost_after_s
 
     def live(self, roster: Iterable[int], now: float) -> list[int]:
-        return sorted(v for v in roster if self.alive(v, now))
+        idx, ok = self._alive_mask(roster, now)
+        return np.sort(idx[ok]).tolist()
 
     def lost(self, roster: Iterable[int], now: float) -> list[int]:
-        return sorted(v for v in roster if not self.alive(v, now))
+        idx, ok = self._alive_mask(roster, now)
+        return np.sort(idx[~ok]).tolist()
 
     def coordinator(self, roster: Iterable[int], now: float) -> int | None:
         """Lowest live member of ``roster`` (this vehicle counts as live), None if empty."""
-        live = self.live(roster, now)
-        return live[0] if live else None
+        idx, ok = self._alive_mask(roster, now)
+        return int(idx[ok].min()) if ok.any() else None
