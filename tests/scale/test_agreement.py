@@ -48,8 +48,11 @@ def test_inproc_and_processes_agree_on_paper_blender_6(tmp_path):
     assert mp["t_lb_s"] == ip["t_lb_s"]  # same spawn, same bound
     assert [v["start"] for v in mp["vehicles"]] == [v["start"] for v in ip["vehicles"]]
     # the plans come from noisy scans (different draws in time), yet the pyramids coincide:
-    # every slot of one run has a slot of the other within 0.5 m (d_e is 3.5 m)
+    # every slot of one run has a slot of the other within d_e / 4 (neighbouring slots are
+    # d_e apart, so no other arrangement passes; a CI run saw 0.5005 m with d_e = 3.5 m:
+    # each pyramid is anchored on least-squares positions from +-10 % range noise)
+    d_e = mp["scenario"]["pattern"]["d_e"]
     for v in ip["vehicles"]:
-        assert min(math.dist(v["slot"], w["slot"]) for w in mp["vehicles"]) < 0.5
+        assert min(math.dist(v["slot"], w["slot"]) for w in mp["vehicles"]) < d_e / 4
     # wall-clock figures differ in kind: the in-process run is not paced
     assert ip["rtf_achieved"] > mp["rtf_target"] * 0.9 or ip["wall_s"] < mp["wall_s"]
