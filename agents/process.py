@@ -10,13 +10,15 @@
   message's sim time; timers fire when the latest sim time passes their deadline.
 * Reaction lag: wall milliseconds from taking a message off the queue to having put all
   the actions it caused; each Status carries the largest lag since the previous Status.
-* SIGTERM / SIGINT: publish a last Status, close the session, exit 0.  The router cannot be
+* SIGTERM / SIGINT: publish a last Status, close the session (bounded), exit 0.  The router cannot be
   reached: a clear message on stderr, exit 3.  Bad arguments or scenario: exit 2.
 """
 
 from __future__ import annotations
 
 import argparse
+import faulthandler
+import os
 import signal
 import sys
 import threading
@@ -44,6 +46,7 @@ EXIT_USAGE, EXIT_CONNECT = 2, 3
 FIFO_CAPACITY = 10_000
 IDLE_S = 0.002
 MAX_TIMER_ROUNDS = 100
+CLOSE_TIMEOUT_S = 4.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -81,28 +84,52 @@ class Agent:
 
     # ------------------------------------------------------------------ inbound
     def poll(self) -> int:
-        """Handle every waiting message; returns how many there were."""
+        """Handle every waiting message in sim-time order; returns how many there were.
+
+        Both FIFOs are drained first and their messages merged by sim time (stable: equal
+        times keep sense-before-rx arrival order).  Draining ``sense`` wholly before ``rx``
+        let a stalled process (SIGSTOP, a starved core) run its clock through the queued
+        Senses, fire its heartbeat timer and declare every peer lost while their packets
+        were still queued behind (docs/reliability.md)."""
+        batch: list[tuple[float, int, str, object, float]] = []
         n = 0
         for kind, sub in self.subs.items():
-            while (s := sub.try_recv()) is not None:
+            for _ in range(FIFO_CAPACITY):  # bounded: a flood cannot starve the timers
+                if (s := sub.try_recv()) is None:
+                    break
                 n += 1
-                self.on_message(kind, s.payload.to_bytes(), self.clock())
+                t_recv = self.clock()
+                msg = self.decode(kind, s.payload.to_bytes())
+                if msg is not None:
+                    batch.append((float(msg.t), len(batch), kind, msg, t_recv))
+        batch.sort(key=lambda b: (b[0], b[1]))
+        for _, _, kind, msg, t_recv in batch:
+            self.on_decoded(kind, msg, t_recv)
         return n
 
     def _drop(self, reason: str) -> None:
         self.drops[reason] = self.drops.get(reason, 0) + 1
 
-    def on_message(self, kind: str, data: bytes, t_recv: float) -> None:
+    def decode(self, kind: str, data: bytes):
+        """Strictly decode one payload; a bad or misaddressed one is dropped and counted."""
         self.received += 1
         expect = wire.Sense if kind == "sense" else wire.Rx
         try:
             msg = wire.decode(data, expect)
         except wire.WireError as e:
             self._drop(f"{kind}_{e.reason}")
-            return
+            return None
         if msg.dst != self.vid:
             self._drop(f"{kind}_misaddressed")
-            return
+            return None
+        return msg
+
+    def on_message(self, kind: str, data: bytes, t_recv: float) -> None:
+        msg = self.decode(kind, data)
+        if msg is not None:
+            self.on_decoded(kind, msg, t_recv)
+
+    def on_decoded(self, kind: str, msg, t_recv: float) -> None:
         self.now = max(self.now, float(msg.t))
         event = SenseEvent(msg) if kind == "sense" else RxEvent(msg)
         if not self.started:
@@ -189,11 +216,29 @@ def main(args: argparse.Namespace) -> int:
         where = ", ".join(args.connect or [zconf.DEFAULT_ENDPOINT])
         print(f"shoal agent {args.id}: cannot reach the router at {where}: {e}", file=sys.stderr)
         return EXIT_CONNECT
-    with session:
+    try:
         agent = Agent(zenoh, session, args.run, args.id, scenario)
         print(f"agent {args.id} ready", flush=True)
         try:
             agent.loop(stop)
         finally:
             agent.last_status()
+    finally:
+        close_bounded(session, args.id)
     return 0
+
+
+def close_bounded(session, vid: int, timeout_s: float = CLOSE_TIMEOUT_S) -> None:
+    """``session.close()``, but never a hang at exit: if it has not returned within
+    ``timeout_s`` (ZENOH-NOTES: a close can wait 10 s on a blocked channel), write why and
+    every thread's stack to stderr and end the process (exit 0: the vehicle's work and its
+    last Status are done; the launcher would otherwise SIGKILL it)."""
+    t = threading.Thread(target=session.close, name="session-close", daemon=True)
+    t.start()
+    t.join(timeout_s)
+    if t.is_alive():
+        print(f"shoal agent {vid}: session close did not return within {timeout_s:g} s; "
+              "exiting without it", file=sys.stderr, flush=True)
+        faulthandler.dump_traceback(all_threads=True)
+        sys.stdout.flush()
+        os._exit(0)
