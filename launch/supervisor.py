@@ -19,6 +19,9 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+#: how long a stuck child gets to write its stacks before SIGKILL
+STACK_DUMP_S = 0.5
+
 
 class SupervisorError(RuntimeError):
     """Startup or readiness failed; the message says who and why."""
@@ -214,12 +217,28 @@ class Supervisor:
             except subprocess.TimeoutExpired:
                 pass
             c.poll()
+        stuck = [c for c in group if c.poll() is None]
+        for c in stuck:  # ask for every thread's stack first (cli.main registers SIGUSR1)
+            self._dump_stacks(c)
+        if stuck:
+            time.sleep(STACK_DUMP_S)
         for c in group:
             if c.poll() is None:
                 self._signal_group(c, signal.SIGKILL)
                 c.popen.wait()
                 c.poll()
             self._reap_group(c)
+
+    def _dump_stacks(self, child: Child) -> None:
+        """SIGUSR1 to the child itself (not its group): a ``shoal`` subcommand writes all its
+        threads' Python stacks to its stderr log, so a hang at shutdown can be diagnosed."""
+        if "shoal.launch.cli" not in child.spec.argv:
+            return  # not a shoal subcommand: SIGUSR1 would terminate it
+        try:
+            os.kill(child.pid, signal.SIGUSR1)
+            child.signalled.append("SIGUSR1")
+        except (ProcessLookupError, PermissionError):
+            pass
 
     def _reap_group(self, child: Child) -> None:
         """Kill anything left in the child's process group (its own children)."""

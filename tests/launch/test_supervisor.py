@@ -57,3 +57,28 @@ def test_readiness_errors_name_the_process(tmp_path):
         sup.wait_for_line(slow, "ready", 0.3)
     sup.shutdown(timeout=2.0)
     assert slow.exit_code is not None
+
+
+def hung_at_shutdown():
+    """Stand-in for a shoal subcommand stuck at shutdown: SIGTERM ignored, blocked in a
+    named function (the stack dump must name it)."""
+    import signal
+
+    from shoal.launch import cli
+
+    cli._stacks_on_usr1()
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    print("ready", flush=True)
+    time.sleep(60)
+
+
+def test_a_child_stuck_at_shutdown_leaves_its_stacks_in_its_log(tmp_path):
+    code = ("import sys; sys.path.insert(0, %r); import test_supervisor as t; "
+            "t.hung_at_shutdown()" % str(__import__("pathlib").Path(__file__).parent))
+    sup = Supervisor(tmp_path)
+    c = sup.start(ProcSpec("world", (PY, "-c", code, "shoal.launch.cli")))
+    sup.wait_for_line(c, "ready", 30)
+    sup.shutdown(timeout=0.5)
+    assert c.exit_code == -9 and c.signalled == ["SIGTERM", "SIGUSR1", "SIGKILL"]
+    err = c.err_path.read_text()
+    assert "hung_at_shutdown" in err and "Current thread" in err

@@ -155,3 +155,27 @@ def test_agent_bad_id_or_scenario_exits_2(scenario_file, tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text("name = 'x'\n[swarm]\ncount = 0\n")
     assert cli.main(["agent", "--id", "1", "--scenario", str(bad), "--run", RUN]) == 2
+
+
+@pytest.mark.system
+def test_agent_sigtermed_while_starting_exits_0(tmp_path):
+    """A restart overtaken by the run's end: SIGTERM before the agent is up is a clean exit.
+
+    The scenario is a named pipe: the agent blocks reading it (after its imports, before
+    its session), and our open for writing returns only once the agent has opened it - a
+    deterministic point inside the start-up, no sleep."""
+    import os
+
+    ep = f"tcp/127.0.0.1:{free_port()}"  # no router: it would exit 3 if it got that far
+    fifo = tmp_path / "s.toml"
+    os.mkfifo(fifo)
+    p = subprocess.Popen(agent_cmd(fifo, ep, "--connect-timeout-ms", "500"),
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        w = os.open(fifo, os.O_WRONLY)  # returns when the agent opened the scenario
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(timeout=30) == 0, p.communicate()[1][-2000:]
+        os.close(w)
+    finally:
+        if p.poll() is None:
+            p.kill()
