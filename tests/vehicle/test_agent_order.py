@@ -59,7 +59,12 @@ def test_queued_sense_and_rx_reach_the_vehicle_in_sim_time_order(seed):
     session = FakeSession()
     agent = Agent(FAKE_ZENOH, session, "order", 2, SCEN)
     seen = []
-    agent.vehicle.handle = lambda ev, now: seen.append((type(ev).__name__, now)) or []
+    def handle(ev, now):
+        msg = getattr(ev, "sense", None) or getattr(ev, "rx", None)
+        seen.append((type(ev).__name__, None if msg is None else msg.t))
+        return []
+
+    agent.vehicle.handle = handle
     rng = np.random.default_rng(seed)
     t_sense = np.sort(rng.uniform(0, 30, 12)).round(3)
     t_rx = np.sort(rng.uniform(0, 30, 8)).round(3)
