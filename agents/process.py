@@ -210,11 +210,8 @@ def main(args: argparse.Namespace) -> int:
     stop = _stop_flag()
     import zenoh
 
-    try:
-        session = zenoh.open(zconf.build(zenoh.Config, args))
-    except zenoh.ZError as e:
-        where = ", ".join(args.connect or [zconf.DEFAULT_ENDPOINT])
-        print(f"shoal agent {args.id}: cannot reach the router at {where}: {e}", file=sys.stderr)
+    session = zconf.open_session(zenoh, args, f"shoal agent {args.id}")
+    if session is None:
         return EXIT_CONNECT
     try:
         agent = Agent(zenoh, session, args.run, args.id, scenario)

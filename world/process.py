@@ -324,11 +324,8 @@ def main(args: argparse.Namespace) -> int:
     stop = _stop_flag()
     import zenoh
 
-    try:
-        session = zenoh.open(zconf.build(zenoh.Config, args))
-    except zenoh.ZError as e:
-        where = ", ".join(args.connect or [zconf.DEFAULT_ENDPOINT])
-        print(f"shoal world: cannot reach the router at {where}: {e}", file=sys.stderr)
+    session = zconf.open_session(zenoh, args, "shoal world")
+    if session is None:
         return EXIT_CONNECT
     with session:
         loop = Loop(world, Bus(zenoh, session, args.run), scenario, args.run, stop)

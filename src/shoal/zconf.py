@@ -54,3 +54,17 @@ def build(config_cls: Any, args: argparse.Namespace) -> Any:
     for path, value in config_dict(args).items():
         conf.insert_json5(path, json.dumps(value))
     return conf
+
+
+def open_session(zenoh: Any, args: argparse.Namespace, who: str) -> Any | None:
+    """``zenoh.open`` with this config (the caller's ``zenoh`` module passed in); None after
+    a clear one-line message on stderr naming ``who`` and the endpoint when the router cannot
+    be reached (the caller exits 3)."""
+    import sys
+
+    try:
+        return zenoh.open(build(zenoh.Config, args))
+    except zenoh.ZError as e:
+        where = ", ".join(args.connect or [DEFAULT_ENDPOINT])
+        print(f"{who}: cannot reach the router at {where}: {e}", file=sys.stderr)
+        return None
