@@ -188,12 +188,19 @@ def longest_leg_floor(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pat
 
 
 def plan(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pattern,
-         method: str = "tolc", *, crossings: bool = True) -> Plan:
+         method: str = "tolc", *, crossings: bool = True,
+         offset: tuple[float, float] = (0.0, 0.0)) -> Plan:
     """Place ``pattern`` on ``points`` (eq. 5) and assign slots by ``method`` (module doc).
 
     ``crossings=False`` skips the exact crossing count (``Plan.crossings`` is then -1): with
-    TOLC's long legs it costs more than the assignment itself at 10^5 vehicles."""
+    TOLC's long legs it costs more than the assignment itself at 10^5 vehicles.
+    ``offset`` (pattern frame, m; a deviation for dead hulls, :mod:`shoal.clearing`) moves
+    the slots' centroid off the points' centroid; the assignment is made to the moved slots.
+    """
     p = _validate(ids, points, method)
+    off = np.asarray(offset, dtype=float).reshape(2)
+    if not np.isfinite(off).all():
+        raise ValueError(f"offset must be finite, got {offset}")
     ids = tuple(VehicleId(int(v)) for v in ids)
     n = len(p)
     order = np.argsort(np.asarray(ids, dtype=np.int64), kind="stable")
@@ -201,7 +208,7 @@ def plan(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pattern,
     ps = p[order]
     origin, axis = pattern_pose(ps, keys=sorted_ids)
     slots = pattern.slots(n)
-    f = slots.xy - slots.xy.mean(axis=0)           # slot centroid on the points' centroid
+    f = slots.xy - slots.xy.mean(axis=0) + off     # slot centroid on the points' centroid
     ppf = to_pattern_frame(ps, origin, axis)
     perm_sorted = _assign(method, ppf, f, sorted_ids)
     perm = np.empty(n, dtype=np.int64)

@@ -8,6 +8,16 @@ covers the largest component (ties: the one holding the lowest id); members outs
 *unplaced* (they hold no slot this epoch and say so) - a deterministic rule every member
 applies identically.
 
+Hulls without a slot (a deviation; the paper has no kills).  The tables carry every id a
+member saw, and the common frame places the ids outside the roster too: a killed vehicle's
+hull, still where it stopped, or a vehicle not (yet) let back in.  TOLC places the pattern
+on the members alone, so a slot could lie on such a hull; the plan then translates the
+whole pattern by the smallest offset that keeps every slot :func:`hull_clearance` away from
+every one of them (:func:`shoal.clearing.clear_offset`, in the pattern frame of eq. 5, so
+every member computes the same offset from the same tables whatever their order, and a
+rigid motion of the scene moves the plan with it), and assigns the slots where they are
+then.  With no such hull within the clearance of a slot the plan is the paper's.
+
 The algorithms are passed in as an :class:`Algorithms` bundle so the machine does not fix
 which implementation it runs; :func:`default_algorithms` binds the project's modules.
 """
@@ -15,13 +25,26 @@ which implementation it runs; :func:`default_algorithms` binds the project's mod
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
+from shoal.clearing import clear_offset
 from shoal.scenario import Scenario
+from shoal.tolc import to_pattern_frame
 
 from .acoustic import Entry, Epoch
+
+#: a slot's distance to a hull without a slot, beyond the hull-to-hull contact distance and
+#: the reach of the ADWCC obstacle term (2 hull lengths): the hull's place in the common
+#: frame carries the image noise of a few sightings
+HULL_MARGIN_M = 0.5
+
+
+def hull_clearance(sc: Scenario) -> float:
+    """How far every slot stays from a hull that holds no slot (m): the larger of the
+    transit clearance and two hull lengths (eq. 6's obstacle reach), plus ``HULL_MARGIN_M``."""
+    return max(sc.strategy.clearance_m, 2 * sc.vehicle.length_m) + HULL_MARGIN_M
 
 
 @dataclass(frozen=True)
@@ -55,6 +78,8 @@ class EpochPlan:
     parent: Mapping[int, int | None]
     axis_deg: float
     legs: Mapping[int, tuple[float, float]]  # vid -> (d, eta_deg)
+    hulls: Mapping[int, tuple[float, float]] = field(default_factory=dict)  # no slot, seen
+    offset: tuple[float, float] = (0.0, 0.0)  # pattern frame: the move off those hulls
 
     def expected(self, me: int) -> dict[int, tuple[float, float]]:
         """``d*_ij = slot_j - slot_i`` for every other member, keyed by ord_j."""
@@ -92,10 +117,28 @@ def make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epoc
     pts = np.array([sol.positions[v] for v in members], dtype=float).reshape(-1, 2)
     pat = algo.make_pattern(sc.pattern.kind, sc.pattern.d_e, sc.pattern.phi_e_deg)
     p = algo.plan(list(members), pts, pat, sc.strategy.assignment)
+    hulls = {int(v): tuple(float(c) for c in xy) for v, xy in sorted(sol.positions.items())
+             if int(v) not in members}
+    off = _offset(p, hulls, hull_clearance(sc))
+    if off is not None:
+        p = algo.plan(list(members), pts, pat, sc.strategy.assignment, offset=off)
     slot = {v: tuple(float(c) for c in p.slot_of(v)) for v in members}
     return EpochPlan(
         epoch=epoch, digest=digest, members=members, unplaced=unplaced,
         positions={v: tuple(sol.positions[v]) for v in members},
         ord_of={v: int(p.ord_of[v]) for v in members}, slot=slot,
         parent={v: p.parent_id(v) for v in members}, axis_deg=float(p.axis_deg),
-        legs={v: (float(p.legs[v][0]), float(p.legs[v][1])) for v in members})
+        legs={v: (float(p.legs[v][0]), float(p.legs[v][1])) for v in members},
+        hulls=hulls, offset=off or (0.0, 0.0))
+
+
+def _offset(p, hulls: Mapping[int, tuple[float, float]], clearance: float
+            ) -> tuple[float, float] | None:
+    """The pattern-frame move of plan ``p`` off ``hulls`` (module doc); None if none."""
+    if not hulls:
+        return None
+    axis = np.radians(p.axis_deg)
+    s = to_pattern_frame(np.asarray(p.slots, dtype=float), p.origin, axis)
+    h = to_pattern_frame(np.array(list(hulls.values()), dtype=float), p.origin, axis)
+    t = clear_offset(s - s.mean(axis=0), h - s.mean(axis=0), clearance)
+    return (float(t[0]), float(t[1])) if np.any(t != 0.0) else None
