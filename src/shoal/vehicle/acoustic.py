@@ -33,7 +33,8 @@ from __future__ import annotations
 import struct
 import zlib
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -87,6 +88,12 @@ class TabFragment:
 
 @dataclass(frozen=True, slots=True)
 class Heartbeat:
+    """A heartbeat.  ``have_mask`` / ``agree_mask`` are the two bitmaps as integers (bit k =
+    k-th roster member) and ``ages_arr`` the ages as a read-only int64 array: derived from
+    the tuples when not given (the decoder gives them straight from the bytes), never
+    compared; receivers use them to update their state with a few whole-roster operations
+    instead of a Python step per member (docs/scaling.md)."""
+
     epoch: Epoch
     phase: str
     committed: bool
@@ -96,6 +103,19 @@ class Heartbeat:
     agree: tuple[bool, ...]
     ages: tuple[int, ...] = ()  # per roster member, 0 .. 2**age_bits - 1 (top = none)
     age_bits: int = 0
+    have_mask: int = field(default=-1, compare=False, repr=False)
+    agree_mask: int = field(default=-1, compare=False, repr=False)
+    ages_arr: np.ndarray | None = field(default=None, compare=False, repr=False)
+
+    def __post_init__(self):
+        if self.have_mask < 0:
+            object.__setattr__(self, "have_mask", mask_of(self.have))
+        if self.agree_mask < 0:
+            object.__setattr__(self, "agree_mask", mask_of(self.agree))
+        if self.ages_arr is None:
+            a = np.asarray(self.ages, dtype=np.int64).reshape(-1)
+            a.flags.writeable = False
+            object.__setattr__(self, "ages_arr", a)
 
 
 @dataclass(frozen=True, slots=True)
@@ -148,6 +168,16 @@ def unbits(data: bytes, n: int) -> tuple[bool, ...]:
         raise IndexError(f"{n} bits from {len(data)} bytes")
     return tuple(np.unpackbits(np.frombuffer(data, dtype=np.uint8), count=n,
                                bitorder="little").astype(bool).tolist())
+
+
+def mask_of(flags: Sequence[bool]) -> int:
+    """The flags as an integer bit set (bit k = ``flags[k]``)."""
+    return int.from_bytes(bits(flags), "little")
+
+
+def mask_bits(mask: int, n: int) -> tuple[bool, ...]:
+    """The first ``n`` bits of an integer bit set (inverse of :func:`mask_of`)."""
+    return unbits(mask.to_bytes((n + 7) // 8, "little"), n) if n else ()
 
 
 def entries_per_fragment(max_bytes: int) -> int:
@@ -266,8 +296,16 @@ def encode_join(j: Join) -> bytes:
 # ------------------------------------------------------------------------ decoder
 def decode(data: bytes) -> Packet:
     """One packet, or :class:`PacketError` (reason ``short``, ``crc``, ``version``, ``kind``,
-    ``malformed``)."""
-    data = bytes(data)
+    ``malformed``).
+
+    Memoised on the bytes (packets are immutable values, decoding is a pure function): a
+    broadcast reaches hundreds of receivers with the same payload, the in-process runner
+    decodes it once.  Errors are not cached (raised again every time)."""
+    return _decode(bytes(data))
+
+
+@lru_cache(maxsize=512)
+def _decode(data: bytes) -> Packet:
     if len(data) < 1 + _CRC.size:
         raise PacketError("short")
     body, (crc,) = data[:-_CRC.size], _CRC.unpack(data[-_CRC.size:])
@@ -301,10 +339,13 @@ def _dec_hb(body: bytes) -> Heartbeat:
     width = AGE_BITS[(flags >> 1) & 3]
     if len(rest) != 2 * nb + (n * width + 7) // 8 or phase >= len(PHASES) or flags >> 3:
         raise ValueError("bad heartbeat")
-    have, agree = (unbits(rest[k * nb:(k + 1) * nb], n) for k in range(2))
+    full = (1 << n) - 1
+    have_mask, agree_mask = (int.from_bytes(rest[k * nb:(k + 1) * nb], "little") & full
+                             for k in range(2))
     ages = unpack(rest[2 * nb:], n, width) if width else ()
     return Heartbeat((en, ec), PHASES[phase], bool(flags & FLAG_COMMITTED), digest, n,
-                     have, agree, ages, width)
+                     mask_bits(have_mask, n), mask_bits(agree_mask, n), ages, width,
+                     have_mask, agree_mask)
 
 
 def _dec_epoch(body: bytes) -> EpochAnnounce:

@@ -17,6 +17,7 @@ randomness only from the generator passed in (timer jitter).
 
 from __future__ import annotations
 
+import heapq
 from collections import Counter
 from collections.abc import Iterable
 
@@ -91,6 +92,8 @@ class Vehicle(Coordination):
         self._compass = 0.0
         self._odo = np.zeros(2)
         self._repairs: dict[int, tuple[float, float]] = {}
+        self._repair_heap: list[tuple[float, int]] = []  # (due, origin), stale ones skipped
+        self._repair_mask = 0  # the origins in _repairs, as a bit set over the roster
         self._tab_seen: dict[int, float] = {}  # last fragment of an origin heard or sent
         self._tab_heard: dict[int, float] = {}  # last fragment of an origin heard
         self._holders: set[int] = set()  # members whose heartbeat shows they hold my table
@@ -209,6 +212,8 @@ class Vehicle(Coordination):
         self.plan = self.ctx = None
         self.outcome = None
         self._repairs.clear()
+        self._repair_heap.clear()
+        self._repair_mask = 0
         self._tab_seen.clear()
         self._tab_heard.clear()
         self._holders = set()
@@ -349,12 +354,12 @@ class Vehicle(Coordination):
             if hb.nroster != len(self.roster):
                 self.counters["rx_drop_roster"] += 1
                 return
-            self.members.report(src, self.now, self.roster, hb.ages, hb.age_bits)
+            self.members.report(src, self.now, self.roster, hb.ages_arr, hb.age_bits)
             if self.sharing is not None:
                 if hb.have[self.sharing.index[self.vid]]:
                     self._holders.add(src)
                 self.sharing.on_heartbeat(src, hb)
-                for origin in self.sharing.lacking(hb):
+                for origin in self.sharing.lacking(hb, self._repair_mask):
                     self._schedule_repair(origin)
                 self._check_agreement()
         elif newer(hb.epoch, self.epoch):
@@ -372,21 +377,30 @@ class Vehicle(Coordination):
             return
         lo_hi = REPAIR_OWN if origin == self.vid else (
             REPAIR_BASE, REPAIR_BASE + REPAIR_PER_N * len(self.roster))
-        self._repairs[origin] = (self.now + float(self.rng.uniform(*lo_hi)), self.now)
-        self._timer("repair", min(d for d, _ in self._repairs.values()))
+        due = self.now + float(self.rng.uniform(*lo_hi))
+        self._repairs[origin] = (due, self.now)
+        heapq.heappush(self._repair_heap, (due, origin))
+        self._repair_mask |= 1 << self.sharing.index[origin]
+        self._timer("repair", min(self._timers.get("repair", due), due))
 
     def _do_repairs(self) -> None:
-        for origin, (due, asked) in list(self._repairs.items()):
-            if due > self.now + 1e-9:
-                continue
-            del self._repairs[origin]
+        heap = self._repair_heap
+        while heap and heap[0][0] <= self.now + 1e-9:
+            due, origin = heapq.heappop(heap)
+            if self._repairs.get(origin, (None,))[0] != due:
+                continue  # stale: answered or replaced
+            _, asked = self._repairs.pop(origin)
+            if self.sharing is not None and origin in self.sharing.index:
+                self._repair_mask &= ~(1 << self.sharing.index[origin])
             if self._tab_heard.get(origin, -1.0) > asked:
                 self.counters["repairs_suppressed"] += 1
             elif self.sharing is not None and origin in self.sharing.tables:
                 self.counters["repairs_sent"] += 1
                 self._send_table(origin, self.sharing.tables[origin], repair=True)
-        if self._repairs:
-            self._timer("repair", min(d for d, _ in self._repairs.values()))
+        while heap and self._repairs.get(heap[0][1], (None,))[0] != heap[0][0]:
+            heapq.heappop(heap)
+        if heap:
+            self._timer("repair", heap[0][0])
 
     def _heartbeat(self) -> bytes:
         """The heartbeat to send; it carries the age buckets once per ``heartbeat_s`` (the

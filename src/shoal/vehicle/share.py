@@ -23,7 +23,7 @@ import hashlib
 import struct
 from collections.abc import Iterable, Sequence
 
-from .acoustic import Entry, Epoch, Heartbeat, TabFragment, quantise
+from .acoustic import Entry, Epoch, Heartbeat, TabFragment, mask_bits, quantise
 
 #: partial versions kept per origin (a restarted vehicle may produce a second version)
 MAX_VERSIONS = 4
@@ -44,7 +44,12 @@ def digest_of(epoch: Epoch, roster: Sequence[int], tables: dict[int, tuple[Entry
 
 
 class Sharing:
-    """What one vehicle knows of the sharing phase of one epoch."""
+    """What one vehicle knows of the sharing phase of one epoch.
+
+    Sets over the roster are integer bit sets (bit k = k-th roster member): the tables held,
+    the members vouched for, each member's latest ``agree`` bitmap, so a heartbeat of a
+    1000-vehicle roster is taken with a few big-integer operations (docs/scaling.md).
+    """
 
     def __init__(self, epoch: Epoch, roster: Iterable[int], me: int):
         self.epoch = epoch
@@ -53,13 +58,32 @@ class Sharing:
             raise ValueError(f"vehicle {me} is not in the roster {self.roster}")
         self.me = me
         self.index = {v: k for k, v in enumerate(self.roster)}
+        self.full_mask = (1 << len(self.roster)) - 1
         self.tables: dict[int, tuple[Entry, ...]] = {}
+        self.held_mask = 0  # tables held
         self._partial: dict[int, dict[int, dict[int, TabFragment]]] = {}
         self.announced: dict[int, int] = {}  # member -> latest digest it announced
-        self._agree_of: dict[int, frozenset[int]] = {}  # member -> its latest agree bitmap
-        self.vouched: set[int] = set()  # members known to have announced *my* digest
+        self._agree_of: dict[int, int] = {}  # member -> its latest agree bitmap
+        self._differ: set[int] = set()  # members that announced another digest than mine
+        self.vouched_mask = 0  # members known to have announced *my* digest
         self._digest: int | None = None
         self.duplicates = 0
+
+    def _bit(self, v: int) -> int:
+        return 1 << self.index[v]
+
+    def members_of(self, mask: int) -> list[int]:
+        """The roster members whose bit is set, in roster order."""
+        out, roster = [], self.roster
+        while mask:
+            low = mask & -mask
+            out.append(roster[low.bit_length() - 1])
+            mask ^= low
+        return out
+
+    @property
+    def vouched(self) -> set[int]:
+        return set(self.members_of(self.vouched_mask))
 
     # ---------------------------------------------------------------- tables
     def set_own(self, entries: Iterable[Entry]) -> tuple[Entry, ...]:
@@ -99,19 +123,22 @@ class Sharing:
 
     def _complete(self, origin: int, entries: tuple[Entry, ...]) -> None:
         self.tables[origin] = entries
+        self.held_mask |= self._bit(origin)
         self._partial.pop(origin, None)
         if self.complete:
             self._digest = digest_of(self.epoch, self.roster, self.tables)
             self.announced[self.me] = self._digest
+            self._differ = {m for m, dm in self.announced.items() if dm != self._digest}
             self._revouch()
 
     def _revouch(self) -> None:
-        d = self._digest
-        self.vouched = {self.me}
+        """``vouched`` from scratch: me, every member that announced my digest, and every
+        member in the latest ``agree`` bitmap of one of those."""
+        d, v = self._digest, self._bit(self.me)
         for m, dm in self.announced.items():
             if dm == d:
-                self.vouched.add(m)
-                self.vouched |= self._agree_of.get(m, frozenset())
+                v |= self._bit(m) | self._agree_of.get(m, 0)
+        self.vouched_mask = v
 
     @property
     def complete(self) -> bool:
@@ -126,36 +153,52 @@ class Sharing:
 
     # ---------------------------------------------------------------- agreement
     def on_heartbeat(self, src: int, hb: Heartbeat) -> None:
-        """Record a member's announcement (same epoch only)."""
+        """Record a member's announcement (same epoch only).
+
+        While the sender keeps announcing my digest its new ``agree`` bitmap is OR-ed into
+        ``vouched``; only when a member's announced digest changes is ``vouched`` rebuilt
+        from the latest bitmaps.  The OR may keep a member that a reordered, older bitmap
+        of the sender no longer shows: still true (it did announce my digest), and one
+        vehicle announces one digest per epoch, so the gate below keeps its meaning."""
         if hb.epoch != self.epoch or src not in self.index or hb.nroster != len(self.roster):
             return
         if not hb.digest:
             return
+        prev = self.announced.get(src)
         self.announced[src] = hb.digest
-        self._agree_of[src] = frozenset(v for v, f in zip(self.roster, hb.agree, strict=True)
-                                        if f)
-        if self._digest is not None:
-            self._revouch()
+        self._agree_of[src] = hb.agree_mask
+        d = self._digest
+        if d is None:
+            return
+        if hb.digest == d:
+            self._differ.discard(src)
+            if prev is None or prev == d:
+                self.vouched_mask |= self._bit(src) | hb.agree_mask
+                return
+        else:
+            self._differ.add(src)
+            if prev != d:
+                return
+        self._revouch()
 
     def agreed(self) -> bool:
         """Every table held and every member known to have announced this digest."""
-        return self._digest is not None and self.vouched >= set(self.roster)
+        return self._digest is not None and self.vouched_mask == self.full_mask
 
     def conflict(self) -> bool:
         """Some member announced a different digest for this epoch: no plan can be made
         from this epoch by everyone; a new epoch is needed."""
-        return self._digest is not None and any(
-            d != self._digest for d in self.announced.values())
+        return self._digest is not None and bool(self._differ)
 
     def have_bits(self) -> tuple[bool, ...]:
-        return tuple(v in self.tables for v in self.roster)
+        return mask_bits(self.held_mask, len(self.roster))
 
     def agree_bits(self) -> tuple[bool, ...]:
-        return tuple(v in self.vouched for v in self.roster)
+        return mask_bits(self.vouched_mask, len(self.roster))
 
-    def lacking(self, hb: Heartbeat) -> list[int]:
-        """Origins whose table this vehicle holds and the heartbeat's sender lacks."""
+    def lacking(self, hb: Heartbeat, skip: int = 0) -> list[int]:
+        """Origins whose table this vehicle holds and the heartbeat's sender lacks (those
+        in the bit set ``skip`` left out)."""
         if hb.epoch != self.epoch or hb.nroster != len(self.roster):
             return []
-        return [v for v, f in zip(self.roster, hb.have, strict=True)
-                if not f and v in self.tables]
+        return self.members_of(self.held_mask & ~hb.have_mask & ~skip)
