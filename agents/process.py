@@ -213,6 +213,7 @@ def main(args: argparse.Namespace) -> int:
     session = zconf.open_session(zenoh, args, f"shoal agent {args.id}")
     if session is None:
         return EXIT_CONNECT
+    agent = None
     try:
         agent = Agent(zenoh, session, args.run, args.id, scenario)
         print(f"agent {args.id} ready", flush=True)
@@ -221,21 +222,37 @@ def main(args: argparse.Namespace) -> int:
         finally:
             agent.last_status()
     finally:
-        close_bounded(session, args.id)
+        close_bounded(session, args.id, agent.subs.values() if agent else ())
     return 0
 
 
-def close_bounded(session, vid: int, timeout_s: float = CLOSE_TIMEOUT_S) -> None:
-    """``session.close()``, but never a hang at exit: if it has not returned within
-    ``timeout_s`` (ZENOH-NOTES: a close can wait 10 s on a blocked channel), write why and
-    every thread's stack to stderr and end the process (exit 0: the vehicle's work and its
-    last Status are done; the launcher would otherwise SIGKILL it)."""
+def _give_up(vid: int, timeout_s: float) -> None:
+    print(f"shoal agent {vid}: session close did not return within {timeout_s:g} s; "
+          "exiting without it", file=sys.stderr, flush=True)
+    faulthandler.dump_traceback(all_threads=True)
+    sys.stdout.flush()
+    os._exit(0)
+
+
+def close_bounded(session, vid: int, subs=(), timeout_s: float = CLOSE_TIMEOUT_S,
+                  give_up=_give_up) -> None:
+    """``session.close()`` that cannot hang the exit.  The close runs on a thread while this
+    one keeps emptying ``subs``: a FIFO that is full when the session closes blocks zenoh's
+    delivery and the close times out after 10 s (measured; the world keeps sending Senses
+    to a stopping agent, and an agent that fell behind has a full queue).  If the close has
+    still not returned after ``timeout_s``, write why and every thread's stack to stderr
+    and end the process (exit 0: the vehicle's work and its last Status are done)."""
     t = threading.Thread(target=session.close, name="session-close", daemon=True)
     t.start()
-    t.join(timeout_s)
+    deadline = time.monotonic() + timeout_s
+    live = list(subs)
+    while t.is_alive() and time.monotonic() < deadline:
+        for sub in list(live):
+            try:
+                while sub.try_recv() is not None:
+                    pass
+            except Exception:  # closed under us: nothing more will come
+                live.remove(sub)
+        t.join(IDLE_S)
     if t.is_alive():
-        print(f"shoal agent {vid}: session close did not return within {timeout_s:g} s; "
-              "exiting without it", file=sys.stderr, flush=True)
-        faulthandler.dump_traceback(all_threads=True)
-        sys.stdout.flush()
-        os._exit(0)
+        give_up(vid, timeout_s)
