@@ -75,6 +75,9 @@ class Vehicle(Coordination):
         self.phase = "scan"
         self.epoch: ac.Epoch = (0, 0)
         self.roster: tuple[int, ...] = self.ids
+        self._id_set = frozenset(self.ids)
+        self._rs_key: tuple[int, ...] | None = None
+        self._rs: frozenset[int] = frozenset()
         self.max_n = 0
         self.sharing: Sharing | None = None
         self.plan: EpochPlan | None = None
@@ -161,6 +164,12 @@ class Vehicle(Coordination):
                     pass
         if len(self.txq):
             self._timer("tx", self.txq.free_at)
+
+    def _in_roster(self, v: int) -> bool:
+        """``v in self.roster`` in O(1) (a set rebuilt when the roster tuple changes)."""
+        if self._rs_key is not self.roster:
+            self._rs_key, self._rs = self.roster, frozenset(self.roster)
+        return v in self._rs
 
     def _rate_ok(self, what: str) -> bool:
         if self.now - self._last.get(what, -1e18) < RATE[what]:
@@ -316,7 +325,7 @@ class Vehicle(Coordination):
 
     # ================================================================ rx
     def _on_rx(self, rx: wire.Rx) -> None:
-        if rx.dst not in (0, self.vid) or rx.src == self.vid or rx.src not in self.ids:
+        if rx.dst not in (0, self.vid) or rx.src == self.vid or rx.src not in self._id_set:
             self.counters["rx_drop_address"] += 1
             return
         try:
@@ -346,7 +355,7 @@ class Vehicle(Coordination):
     def _on_hb(self, src: int, hb: ac.Heartbeat) -> None:
         self.max_n = max(self.max_n, hb.epoch[0])
         if hb.epoch == self.epoch:
-            if src not in self.roster:
+            if not self._in_roster(src):
                 if self._coordinating():
                     self._joiners.add(src)
                     self._soon("open", (OPEN_DELAY, OPEN_DELAY))
@@ -365,7 +374,7 @@ class Vehicle(Coordination):
         elif newer(hb.epoch, self.epoch):
             if self._rate_ok("join"):
                 self._send_join(ac.JOIN_IN)
-        elif src in self.roster and self._announce is not None and self._rate_ok("announce"):
+        elif self._in_roster(src) and self._announce is not None and self._rate_ok("announce"):
             self._send(self._announce, CONTROL, "epoch")
 
     # ================================================================ sharing upkeep

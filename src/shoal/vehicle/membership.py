@@ -13,7 +13,11 @@ dead vehicle cannot be kept alive by a cycle of reports; it is declared lost (bo
 ``lost_after_s``) after at most ``lost_after_s`` plus one bucket per hop.
 
 Keeping one number per member (instead of every source's latest report) is O(N) memory and
-O(1) per query.  It is never staler than the minimum over each source's latest report, and
+O(1) per query.  Evidence is folded in lazily: a heartbeat's report is queued (a reference
+to its decoded ages, shared by every receiver of the broadcast) and a packet heard marks its
+sender; the next query folds the queue with one whole-array maximum per roster, so a
+vehicle hearing dozens of heartbeats between two queries pays one numpy pass, not one per
+heartbeat.  The result is the same: a maximum does not depend on the order it is taken in.  It is never staler than the minimum over each source's latest report, and
 may be fresher: an older report that claimed fresher evidence than the source's newest one
 (a bucket rounded up, a hop dropped) stays a valid bound, because "alive at t" does not
 expire.  docs/scaling.md ("In-process") measures why this matters at 1000 vehicles.
@@ -31,6 +35,9 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from .acoustic import Epoch
+
+#: reports queued before they are folded in anyway (bounds the memory held)
+MAX_QUEUED = 128
 
 
 def epoch_key(e: Epoch) -> tuple[int, int]:
@@ -54,16 +61,48 @@ class Membership:
         self.me = int(me)
         self.lost_after_s = float(lost_after_s)
         self.last_heard: dict[int, float] = {}
-        self.evidence = np.full(max(int(size), self.me) + 1, -np.inf)
+        self._evidence = np.full(max(int(size), self.me) + 1, -np.inf)
         self._key: object = None
         self._idx = np.zeros(0, dtype=np.intp)
+        self._dirty: set[int] = set()  # heard since the last fold
+        # queued reports: (roster index array, age_bits) -> [(t, src, ages)]
+        self._queue: dict[tuple[int, int], tuple[np.ndarray, list]] = {}
+        self._queued = 0
+
+    @property
+    def evidence(self) -> np.ndarray:
+        """Latest sim time each id is known to have been alive (-inf: never), by id."""
+        self._fold()
+        return self._evidence
 
     # ---------------------------------------------------------------- plumbing
     def _grow(self, top: int) -> None:
-        if top >= len(self.evidence):
-            ev = np.full(max(top + 1, 2 * len(self.evidence)), -np.inf)
-            ev[:len(self.evidence)] = self.evidence
-            self.evidence = ev
+        n = len(self._evidence)
+        if top >= n:
+            ev = np.full(max(top + 1, 2 * n), -np.inf)
+            ev[:n] = self._evidence
+            self._evidence = ev
+
+    def _fold(self) -> None:
+        """Apply what was heard and reported since the last query."""
+        ev = self._evidence
+        if self._dirty:
+            ids = np.fromiter(self._dirty, dtype=np.intp, count=len(self._dirty))
+            t = np.fromiter((self.last_heard[v] for v in self._dirty), dtype=float,
+                            count=len(ids))
+            self._grow(int(ids.max()))
+            ev = self._evidence
+            ev[ids] = np.maximum(ev[ids], t)
+            self._dirty.clear()
+        for (_, age_bits), (idx, reps) in self._queue.items():
+            res, top = self.lost_after_s / 2 ** age_bits, 2 ** age_bits - 1
+            b = np.stack([a for _, _, a in reps])  # reports x roster
+            t = np.array([t for t, _, _ in reps])[:, None]
+            src = np.array([s for _, s, _ in reps])[:, None]
+            val = np.where((b < top) & (idx[None, :] != src), t - (b + 1) * res, -np.inf)
+            ev[idx] = np.maximum(ev[idx], val.max(axis=0))
+        self._queue.clear()
+        self._queued = 0
 
     def _index(self, roster: Iterable[int]) -> np.ndarray:
         """The ids of ``roster`` as an index array (cached for the same tuple object)."""
@@ -79,7 +118,7 @@ class Membership:
         return idx
 
     def _ages(self, idx: np.ndarray, now: float) -> np.ndarray:
-        age = now - self.evidence[idx]
+        age = now - self.evidence[idx]  # (folds the queue)
         age[idx == self.me] = 0.0
         return age
 
@@ -87,8 +126,7 @@ class Membership:
     def heard(self, src: int, now: float) -> None:
         if src != self.me:
             self.last_heard[src] = max(now, self.last_heard.get(src, now))
-            self._grow(src)
-            self.evidence[src] = max(self.evidence[src], now)
+            self._dirty.add(src)
 
     def report(self, src: int, now: float, roster: Sequence[int], ages: Sequence[int],
                age_bits: int) -> None:
@@ -99,10 +137,10 @@ class Membership:
         b = np.asarray(ages, dtype=np.int64)
         if b.shape != idx.shape:
             raise ValueError(f"{b.size} ages for a roster of {idx.size}")
-        res, top = self.lost_after_s / 2 ** age_bits, 2 ** age_bits - 1
-        keep = (b < top) & (idx != src)
-        sel = idx[keep]
-        self.evidence[sel] = np.maximum(self.evidence[sel], now - (b[keep] + 1) * res)
+        self._queue.setdefault((id(idx), age_bits), (idx, []))[1].append((now, src, b))
+        self._queued += 1
+        if self._queued >= MAX_QUEUED:
+            self._fold()
 
     def grace(self, members: Iterable[int], now: float) -> None:
         """Give every member a full ``lost_after_s`` from ``now`` (a new epoch starts)."""
@@ -110,14 +148,16 @@ class Membership:
         for v in members:
             self.last_heard[v] = max(now, self.last_heard.get(v, now))
         idx = self._index(members)
-        self.evidence[idx] = np.maximum(self.evidence[idx], now)
+        ev = self.evidence
+        ev[idx] = np.maximum(ev[idx], now)
 
     # ---------------------------------------------------------------- queries
     def age(self, v: int, now: float) -> float:
         """Upper bound on the age of the freshest evidence that ``v`` is alive (inf: none)."""
         if v == self.me:
             return 0.0
-        return float(now - self.evidence[v]) if 0 <= v < len(self.evidence) else float("inf")
+        ev = self.evidence
+        return float(now - ev[v]) if 0 <= v < len(ev) else float("inf")
 
     def direct(self, v: int, now: float, window: float) -> bool:
         t = self.last_heard.get(v)
