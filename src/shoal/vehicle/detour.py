@@ -28,6 +28,7 @@ import numpy as np
 from shoal import wire
 
 from .primitives import Move, MoveResult, Request, Snap, Turn, corridor_blocked, heading_of, unit
+from .scan import frame_points
 
 ESCAPE_MAX_LEGS = 16
 ESCAPE_MAX_D = 4.0  # x d_e
@@ -70,8 +71,9 @@ def escape(ctx, obstacles, goal: np.ndarray, count: bool = True
         for _ in range(ESCAPE_TURN_TRIES):
             yield Turn(h)
             f = yield Snap()
-            pts = f.obstacles if isinstance(f, wire.CameraFrame) and f.ok else ()
-            obst = np.vstack([obst, np.asarray(pts, dtype=float).reshape(-1, 2)])
+            pts = frame_points(f, ctx.me, ctx.hull_radius) \
+                if isinstance(f, wire.CameraFrame) and f.ok else np.zeros((0, 2))
+            obst = np.vstack([obst, pts])
             if not corridor_blocked(pts, h, leg + tip, half):
                 break
             h = (h + side * ESCAPE_TURN_DEG) % 360.0
@@ -84,9 +86,10 @@ def escape(ctx, obstacles, goal: np.ndarray, count: bool = True
         yield Turn(gh)
         f = yield Snap()
         if isinstance(f, wire.CameraFrame) and f.ok:
-            obst = np.vstack([obst, np.asarray(f.obstacles, dtype=float).reshape(-1, 2)])
+            pts = frame_points(f, ctx.me, ctx.hull_radius)
+            obst = np.vstack([obst, pts])
             look = min(float(np.hypot(*goal)) + tip, sc.camera.range_m)
-            if not corridor_blocked(f.obstacles, gh, look, half):
+            if not corridor_blocked(pts, gh, look, half):
                 ctx.log.append(f"{what}: way to the goal clear after {travelled:.1f} m")
                 return True
         if travelled >= budget:

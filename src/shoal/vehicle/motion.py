@@ -84,13 +84,14 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from shoal import wire
+from shoal.ids import vehicle_ids
 from shoal.scenario import Scenario, eps_tr
 
 from .detour import detour, escape
 from .estimate import STUCK_LOOPS, Fixes, Progress, blocked_slot, free_goal, inliers
 from .planning import Algorithms, EpochPlan
 from .primitives import Move, MoveResult, Request, Wait, corridor_blocked, heading_of, unit
-from .scan import ScanResult, scan, sector_headings
+from .scan import ScanResult, frame_points, hull_outline, scan, sector_headings
 
 CORRIDOR_MARGIN_M = 0.25
 SECTOR_TARGETS = 4
@@ -100,6 +101,8 @@ SETTLE_MARGIN_S = 2.0
 MEAN_LAST = 1.5  # x eps_tr: the mean stop also wants the latest estimate this close
 FAR_EPS = 3.0  # x eps_tr: beyond, strategy.step "estimate" moves by the undamped estimate
 SECTOR_RANGE = 0.8  # x camera range: neighbours expected farther are not aimed at
+GIVE_WAY_S = 3.0  # s: a transit stopped by a member's hull waits this long (x 1 .. 1.75)
+GIVE_WAY_TRIES = 3
 
 Proc = Generator[Request, object, str]
 
@@ -118,6 +121,8 @@ class MotionContext:
     loops: int = 0
     escapes: int = 0
     detours: int = 0
+    hull_stops: int = 0  # moves stopped by a hull (not a rock) in the corridor
+    member_stops: int = 0  # ... by a member's hull (most likely still on its leg)
     frames: int = 0  # camera frames of the loops' scans
     hampered: bool = False
     gave_up: bool = False
@@ -129,6 +134,11 @@ class MotionContext:
     @property
     def half_width(self) -> float:
         return self.sc.vehicle.width_m / 2 + CORRIDOR_MARGIN_M
+
+    @property
+    def hull_radius(self) -> float:
+        """A seen hull as a disk: half its diagonal (its heading is not in a detection)."""
+        return 0.5 * math.hypot(self.sc.vehicle.length_m, self.sc.vehicle.width_m)
 
     @property
     def slot(self) -> np.ndarray:
@@ -157,33 +167,55 @@ def obstacle_vectors(points, link: float) -> np.ndarray:
 
 def hamper_watch(ctx: MotionContext, heading: float, total: float, clear: float | None = None
                  ) -> Callable[[wire.CameraFrame, float], bool]:
-    """A Move watch: an obstacle in the corridor closer than ``clear`` (default the
-    clearance; and than the rest of the leg plus half a hull).  The frame's obstacle points
-    are kept in ``ctx.last_obstacles`` (for a detour)."""
+    """A Move watch: an obstacle or a hull (any vehicle's, member or not: its outline,
+    :func:`.scan.frame_points`) in the corridor closer than ``clear`` (default the
+    clearance; and than the rest of the leg plus half a hull).  The frame's points are kept
+    in ``ctx.last_obstacles`` (for a detour)."""
     clear = ctx.sc.strategy.clearance_m if clear is None else clear
     half = ctx.half_width
     tip = ctx.sc.vehicle.length_m / 2
 
     def watch(frame: wire.CameraFrame, travelled: float) -> bool:
-        if not frame.ok or not frame.obstacles:
+        if not frame.ok or not (frame.obstacles or frame.neighbours):
             return False
         ahead = min(clear, max(0.0, total - travelled) + tip)
-        hit = corridor_blocked(frame.obstacles, heading, ahead, half)
+        pts = frame_points(frame, ctx.me, ctx.hull_radius)
+        hit = corridor_blocked(pts, heading, ahead, half)
         if hit:
-            ctx.last_obstacles = np.asarray(frame.obstacles, dtype=float).reshape(-1, 2)
+            ctx.last_obstacles = pts
+            if not corridor_blocked(frame.obstacles, heading, ahead, half):
+                ctx.hull_stops += 1
+                ctx.log.append(f"a hull in the corridor after {travelled:.2f} m")
+                mates = hull_outline([(d.x, d.y) for d in frame.neighbours
+                                      if d.id != ctx.me and d.id in ctx.plan.ord_of],
+                                     ctx.hull_radius)
+                ctx.member_stops += corridor_blocked(mates, heading, ahead, half)
         return hit
     return watch
 
 
 def transit(ctx: MotionContext) -> Proc:
-    """Strategy 1 (1): along the planned leg; 'arrived' or 'hampered'."""
+    """Strategy 1 (1): along the planned leg; 'arrived' or 'hampered'.  Stopped by a
+    member's hull alone (a member on its own leg), the vehicle gives way: waits
+    ``GIVE_WAY_S`` (longer for higher ids, so two facing each other do not resume together)
+    and goes on to its dead-reckoned slot, up to ``GIVE_WAY_TRIES`` times."""
     ctx.set_phase("transit")
     d, eta = ctx.plan.legs[ctx.me]
     if d <= 1e-6:
         return "arrived"
-    res = yield Move(d, eta, ctx.watch(eta, d))
-    if isinstance(res, MoveResult) and res.state == "done" and not res.hampered:
-        return "arrived"
+    for attempt in range(GIVE_WAY_TRIES + 1):
+        stops = ctx.member_stops
+        res = yield Move(d, eta, ctx.watch(eta, d))
+        if isinstance(res, MoveResult) and res.state == "done" and not res.hampered:
+            return "arrived"
+        if ctx.member_stops == stops or attempt == GIVE_WAY_TRIES:
+            break
+        yield Wait(GIVE_WAY_S * (1.0 + 0.25 * (ctx.me % 4)))
+        goal = ctx.slot - ctx.position()
+        d, eta = float(np.hypot(*goal)), heading_of(goal)
+        ctx.log.append(f"gave way to a member, {d:.2f} m to go")
+        if d <= 1e-3:
+            return "arrived"
     ctx.hampered = True
     ctx.log.append(f"hampered after {getattr(res, 'travelled_m', 0.0):.2f} m")
     return "hampered"
@@ -192,6 +224,17 @@ def transit(ctx: MotionContext) -> Proc:
 def _measure(ctx: MotionContext, s: ScanResult) -> dict[int, tuple[float, float]]:
     ords = ctx.plan.ord_of
     return {ords[j]: p for j, p in s.neighbours.items() if j in ords and j != ctx.me}
+
+
+def with_hulls(ctx: MotionContext, s: ScanResult) -> np.ndarray:
+    """The scan's obstacle points plus the outline of every hull seen that holds no slot
+    in the plan (a dead vehicle's): eq. 6 counts it as an obstacle ``e_io``, not as a
+    neighbour ``e_ij`` (a deviation: the paper has no such hulls)."""
+    others = [p for j, p in sorted(s.neighbours.items())
+              if j not in ctx.plan.ord_of and j != ctx.me]
+    if not others:
+        return s.obstacles
+    return np.vstack([s.obstacles, hull_outline(others, ctx.hull_radius)])
 
 
 def loop_scan(ctx: MotionContext, valid, expected: dict, est: np.ndarray | None
@@ -233,7 +276,7 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
     own_ord = ctx.plan.ord_of[me]
     eps, d_e, link, r = eps_tr(sc), sc.pattern.d_e, sc.vehicle.width_m, sc.vehicle.length_m
     standoff = 0.5 * math.hypot(r, sc.vehicle.width_m) + CORRIDOR_MARGIN_M
-    valid = set(ctx.plan.ord_of)
+    valid = {int(v) for v in vehicle_ids(sc.swarm.count)}  # members are neighbours, the others obstacles
     prog, e_hat, fixes = Progress(2 * eps), None, Fixes()
     est = ctx.slot - ctx.position()
     loop_clear = min(sc.strategy.clearance_m, r)
@@ -243,7 +286,8 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
     while ctx.loops < sc.strategy.max_loops:
         ctx.loops += 1
         s = yield from loop_scan(ctx, valid, expected, est)
-        obst = obstacle_vectors(s.obstacles, link)
+        points = with_hulls(ctx, s)
+        obst = obstacle_vectors(points, link)
         seen = _measure(ctx, s)
         if sc.strategy.outliers == "reject":
             seen = inliers(seen, expected, OUTLIER_FLOOR * d_e)
@@ -271,7 +315,7 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
             if far_steps and err > FAR_EPS * eps:  # far: the undamped estimate
                 step = est + np.asarray(u.obstacle_push, dtype=float)
             if blocked:  # a rock by the slot (module doc)
-                goal = free_goal(s.obstacles, est, standoff)
+                goal = free_goal(points, est, standoff)
                 clear = not bool(np.any(goal != est))
                 # the slot, not the way to it: the free spot lies by the slot
                 blocked = not clear and float(np.hypot(*(goal - est))) < 2 * r + standoff
@@ -290,7 +334,7 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
             return "arrived"
         if stuck and not blocked:
             goal = step / max(np.hypot(*step), 1e-9) * max(err, float(np.hypot(*step)))
-            yield from escape(ctx, s.obstacles, goal)
+            yield from escape(ctx, points, goal)
             prog.reset()
             fixes.clear()
             e_hat, est = None, None
@@ -326,6 +370,13 @@ def transit_all_s(ctx: MotionContext) -> float:
         + SETTLE_MARGIN_S
 
 
+def _settle_wait(ctx: MotionContext, t0: float) -> Generator[Request, object, None]:
+    """Wait until the members near my slot should have ended their legs (plan at ``t0``)."""
+    now = yield Wait(0.0)
+    if t0 + transit_all_s(ctx) > now:
+        yield Wait(t0 + transit_all_s(ctx) - now)
+
+
 def mission(ctx: MotionContext) -> Proc:
     """From the plan to the end: hybrid = transit, then (detour and) ADWCC if hampered, and
     with ``strategy.settle = "adwcc"`` ADWCC loops once the others should have arrived;
@@ -338,11 +389,14 @@ def mission(ctx: MotionContext) -> Proc:
         if ctx.sc.strategy.settle != "adwcc":
             return out
         ctx.set_phase("adwcc")
-        now = yield Wait(0.0)
-        if t0 + transit_all_s(ctx) > now:
-            yield Wait(t0 + transit_all_s(ctx) - now)
+        yield from _settle_wait(ctx, t0)
         return (yield from control_loop(ctx, "adwcc"))
     if ctx.sc.strategy.hampered == "detour":
         yield from detour(ctx)
         ctx.set_phase("adwcc")
+    if ctx.member_stops and ctx.sc.strategy.settle == "adwcc":
+        # stopped by a member's hull, most likely still on its leg: loop once the legs near
+        # are over, as an unhampered vehicle does (a loop among moving neighbours stops on
+        # where they were)
+        yield from _settle_wait(ctx, t0)
     return (yield from control_loop(ctx, "adwcc"))

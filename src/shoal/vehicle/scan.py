@@ -68,6 +68,28 @@ def merge(frames: list[wire.CameraFrame], me: int, valid: Collection[int]) -> Sc
                       obstacles, len(frames))
 
 
+HULL_RING = 8  # points on the outline of a seen hull (frame_points)
+
+
+def hull_outline(centres, radius: float) -> np.ndarray:
+    """``HULL_RING`` points on a circle of ``radius`` round each hull centre (M, 2): a hull
+    seen by its detection (its heading is unknown) as the obstacle points of a rock."""
+    c = np.asarray(centres, dtype=float).reshape(-1, 2)
+    a = np.arange(HULL_RING) * (2 * np.pi / HULL_RING)
+    ring = radius * np.column_stack([np.cos(a), np.sin(a)])
+    return (c[:, None, :] + ring[None]).reshape(-1, 2)
+
+
+def frame_points(frame: wire.CameraFrame, me: int, radius: float,
+                 skip: Collection[int] = ()) -> np.ndarray:
+    """A frame's obstacle points plus the outline of every hull detected in it (but ``me``
+    and the ids in ``skip``): what a moving vehicle must not run into (a deviation: the
+    paper's transit watches obstacles only, and has no dead hulls)."""
+    obst = np.asarray(frame.obstacles, dtype=float).reshape(-1, 2)
+    hulls = [(d.x, d.y) for d in frame.neighbours if d.id != me and d.id not in skip]
+    return np.vstack([obst, hull_outline(hulls, radius)]) if hulls else obst
+
+
 def sector_headings(bearings_deg, hfov_deg: float, current_deg: float,
                     margin_deg: float = SECTOR_MARGIN_DEG) -> list[float]:
     """The fewest headings whose field of view (``hfov - 2 margin``) covers every bearing,
