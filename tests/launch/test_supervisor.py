@@ -73,8 +73,9 @@ def hung_at_shutdown():
 
 
 def test_a_child_stuck_at_shutdown_leaves_its_stacks_in_its_log(tmp_path):
-    code = ("import sys; sys.path.insert(0, %r); import test_supervisor as t; "
-            "t.hung_at_shutdown()" % str(__import__("pathlib").Path(__file__).parent))
+    here = str(__import__("pathlib").Path(__file__).parent)
+    code = f"import sys; sys.path.insert(0, {here!r}); import test_supervisor as t; " \
+           "t.hung_at_shutdown()"
     sup = Supervisor(tmp_path)
     c = sup.start(ProcSpec("world", (PY, "-c", code, "shoal.launch.cli")))
     sup.wait_for_line(c, "ready", 30)
