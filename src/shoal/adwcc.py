@@ -35,7 +35,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import null_space
+
+from shoal.graphs import null_space  # numpy, as scipy.linalg.null_space (memory: graphs.py)
 
 STOP_RULES = ("paper", "bounded", "mean")  # "mean": "bounded" here, plus the vehicle's
 # mean over loops (shoal.vehicle.motion; one update sees one loop only)

@@ -12,7 +12,7 @@ i.e. the point of least norm outside the union of the open disks of radius ``cle
 centred on ``c_km = h_m - s_k``.  That point is 0 (no disk contains the origin: the plan does
 not move), or lies on a disk's boundary: the boundary point nearest the origin of one disk,
 or an intersection of two boundaries.  :func:`clear_offset` tries exactly these candidates
-(pairs only of disks closer than ``2 clearance``, via a k-d tree) and keeps the feasible one
+(pairs only of disks closer than ``2 clearance``, shoal.graphs: numpy, no scipy) and keeps the feasible one
 of least norm; exact ties go to the smallest snapped (x, y).
 
 Determinism: the result depends on the sets only (not their order), and the caller passes
@@ -23,7 +23,8 @@ the slots and hulls in the pattern frame, which moves with a rigid motion of the
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+from shoal.graphs import nearest_dist, pairs_within
 
 #: a disk centre closer than this to the origin counts as on it (m)
 SNAP_M = 1e-9
@@ -46,9 +47,9 @@ def _nearest_points(c: np.ndarray, r: float) -> np.ndarray:
     return np.vstack(out)
 
 
-def _intersections(c: np.ndarray, r: float, tree: cKDTree) -> np.ndarray:
+def _intersections(c: np.ndarray, r: float) -> np.ndarray:
     """Both intersection points of every pair of boundaries that cross (vectorised)."""
-    pairs = tree.query_pairs(2 * r * (1 - 1e-12), output_type="ndarray")
+    pairs = pairs_within(c, 2 * r * (1 - 1e-12))
     if not len(pairs):
         return np.zeros((0, 2))
     a, b = c[pairs[:, 0]], c[pairs[:, 1]]
@@ -75,12 +76,11 @@ def clear_offset(slots, hulls, clearance: float) -> np.ndarray:
     if not (np.isfinite(s).all() and np.isfinite(h).all()):
         raise ValueError("slots and hulls must be finite")
     c = (h[None, :, :] - s[:, None, :]).reshape(-1, 2)
-    tree = cKDTree(c)
     tol = clearance * 1e-9 + SNAP_M
-    if tree.query(np.zeros(2))[0] >= clearance - tol:
+    if nearest_dist(c, np.zeros((1, 2)))[0] >= clearance - tol:
         return np.zeros(2)
-    cand = np.vstack([_nearest_points(c, clearance), _intersections(c, clearance, tree)])
-    gap = tree.query(cand)[0]
+    cand = np.vstack([_nearest_points(c, clearance), _intersections(c, clearance)])
+    gap = nearest_dist(c, cand)
     cand = cand[gap >= clearance - tol]
     if not len(cand):  # cannot happen (module doc); be safe: leave the plan where it is
         return np.zeros(2)

@@ -13,7 +13,8 @@ edge instead of trusting one path.  docs/frame.md records the readings.
 
 * The two coordinates decouple: one sparse system ``B^T W B p = B^T W z`` with two
   right-hand sides (``B`` the edge-node incidence matrix without the anchor column),
-  factorised once per solve (``scipy.sparse.linalg.splu``).
+  factorised once per solve (``shoal.graphs.solve_spd``: dense LU up to 400 vehicles, which
+  spares a vehicle process the import of scipy, ``scipy.sparse.linalg.splu`` beyond).
 * ``robust=True`` runs iteratively re-weighted least squares with a Huber weight on the
   residual *norm* of each edge (an edge is one measurement: a misread id corrupts both
   coordinates at once), floored at ``W_MIN`` so the factor never turns singular.  The
@@ -31,10 +32,8 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
-from scipy.sparse.linalg import splu
 
+from shoal.graphs import components, weighted_lsq
 from shoal.ids import VehicleId
 
 Table = Mapping[VehicleId, Sequence[tuple[VehicleId, float, float]]]
@@ -104,9 +103,7 @@ def _edges(tables: Table) -> tuple[list[int], list[int], np.ndarray]:
 
 
 def _components(nodes: list[int], src: np.ndarray, dst: np.ndarray) -> list[list[int]]:
-    n = len(nodes)
-    adj = sp.coo_matrix((np.ones(len(src)), (src, dst)), shape=(n, n))
-    count, labels = connected_components(adj, directed=False)
+    count, labels = components(len(nodes), src, dst)
     comps = [sorted(nodes[k] for k in np.flatnonzero(labels == c)) for c in range(count)]
     return sorted(comps)
 
@@ -114,19 +111,8 @@ def _components(nodes: list[int], src: np.ndarray, dst: np.ndarray) -> list[list
 def _lsq(n: int, anchor: int, src: np.ndarray, dst: np.ndarray, z: np.ndarray,
          w: np.ndarray) -> np.ndarray:
     """Weighted least squares of p_dst - p_src = z with p_anchor = 0; returns (n, 2)."""
-    m = len(src)
-    rows = np.concatenate([np.arange(m), np.arange(m)])
-    cols = np.concatenate([dst, src])
-    vals = np.concatenate([np.ones(m), -np.ones(m)])
-    b = sp.csr_matrix((vals, (rows, cols)), shape=(m, n))
-    keep = np.flatnonzero(np.arange(n) != anchor)
-    b = b[:, keep]
-    bw = b.T.multiply(w).tocsc()
-    normal = (bw @ b).tocsc()
-    p = np.zeros((n, 2))
-    if len(keep):
-        p[keep] = splu(normal).solve(np.asarray(bw @ z))
-    return p
+    return weighted_lsq(n, anchor, np.asarray(src), np.asarray(dst), np.asarray(z, float),
+                        np.asarray(w, dtype=float))
 
 
 def _threshold(r: np.ndarray, f_scale: float | None, floor: float) -> float:

@@ -79,11 +79,9 @@ from collections.abc import Callable, Generator
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from shoal import wire
+from shoal.graphs import components, pairs_within
 from shoal.ids import vehicle_ids
 from shoal.scenario import Scenario, eps_tr
 
@@ -152,13 +150,12 @@ class MotionContext:
 
 def obstacle_vectors(points, link: float) -> np.ndarray:
     """One vector per obstacle: cluster points (single linkage at ``link``), keep each
-    cluster's nearest point (vectorised with a k-d tree)."""
+    cluster's nearest point (numpy, shoal.graphs: no scipy in a vehicle process)."""
     p = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(p) <= 1:
         return p
-    pairs = cKDTree(p).query_pairs(link, output_type="ndarray")
-    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(p),) * 2)
-    _, lab = connected_components(g, directed=False)
+    pairs = pairs_within(p, link)
+    _, lab = components(len(p), pairs[:, 0], pairs[:, 1])
     d = np.hypot(p[:, 0], p[:, 1])
     order = np.lexsort((d, lab))
     first = np.r_[True, lab[order][1:] != lab[order][:-1]]
