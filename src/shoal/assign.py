@@ -29,11 +29,6 @@ from dataclasses import dataclass
 from types import MappingProxyType
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import maximum_bipartite_matching
-from scipy.spatial import cKDTree
-from scipy.spatial.distance import cdist
 
 from .geometry import count_crossings
 from .ids import VehicleId
@@ -110,6 +105,10 @@ def bottleneck_assign(cost: np.ndarray) -> np.ndarray:
     and column needs an edge), then binary — with a perfect-matching feasibility test on the
     admissible edges (Hopcroft-Karp, scipy); then the minimum-sum perfect matching on those
     edges (LAPJV, the others forbidden)."""
+    from scipy.optimize import linear_sum_assignment
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import maximum_bipartite_matching
+
     n = len(cost)
     flat = cost.ravel()
     order = np.argsort(flat, kind="stable")
@@ -150,6 +149,8 @@ def _assign(method: str, p: np.ndarray, f: np.ndarray, keys: np.ndarray) -> np.n
     if method in ("tolc", "tolc-uncross"):
         perm = tolc_assign(p, f, keys)
         return uncross(p, f, perm)[0] if method == "tolc-uncross" else perm
+    from scipy.spatial.distance import cdist  # scipy only off TOLC (a vehicle's memory)
+
     scale = max(float(np.sqrt(np.mean(p**2))), float(np.sqrt(np.mean(f**2))), 1e-12)
     tol = REL_TOL * scale
     dist = snap(cdist(p, f), tol)                  # integers on the tol grid: exact ties
@@ -159,6 +160,8 @@ def _assign(method: str, p: np.ndarray, f: np.ndarray, keys: np.ndarray) -> np.n
         cost = dist
     else:
         return bottleneck_assign(dist)
+    from scipy.optimize import linear_sum_assignment
+
     rows, cols = linear_sum_assignment(cost)
     perm = np.empty(len(p), dtype=np.int64)
     perm[rows] = cols
@@ -184,6 +187,8 @@ def longest_leg_floor(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pat
     origin, axis = pattern_pose(ps, keys=np.asarray([int(ids[k]) for k in order]))
     xy = pattern.slots(len(p)).xy
     slots = from_pattern_frame(xy - xy.mean(axis=0), origin, axis)
+    from scipy.spatial import cKDTree
+
     return float(max(cKDTree(slots).query(p)[0].max(), cKDTree(p).query(slots)[0].max()))
 
 
