@@ -14,13 +14,16 @@ seconds) and as the launcher saw it (summary.json: the last sim time its recorde
 received; lower when the recorder falls behind the bus), wall s of the whole command, vehicle-process RSS (VmRSS from
 /proc/<pid>/status, sampled every 0.5 s: mean over vehicles of each one's peak, and the
 largest; and the proportional set size PSS from smaps_rollup, which shares the library pages
-among the processes that map them: the memory one more vehicle really costs), the world's peak RSS, total CPU s (launcher + children, summary.json cpu_s) and
+among the processes that map them: the memory one more vehicle really costs), how many
+vehicle processes mapped scipy (/proc/<pid>/maps: none should), the world's peak RSS, total CPU s (launcher + children, summary.json cpu_s) and
 CPU per sim second, reaction lag p95, converged / t_cvg.
 
 **In-process** (``shoal run --inproc``'s :class:`~shoal.launch.inproc.InprocRun`, no
 recording), each N in a child process limited to ``--mem-gb`` of address space and
-``--inproc-wall`` s: sim seconds reached, wall s, rtf, peak RSS, the phase counts reached,
-and the three functions with the most own time (cProfile) so a slow size says why.
+``--inproc-wall`` s: sim seconds reached, wall s, rtf, peak RSS, events handled by the
+vehicles (deliveries + timers), the phase counts reached, and with ``--profile`` (the
+default; about 2x slower, so ``--no-profile`` for the rtf) the three functions with the
+most own time (cProfile) so a slow size says why.
 ``--stub`` sizes run again with vehicles that never act (idle hulls): the runner and the
 world alone, the ceiling the vehicles' code is measured against.  The
 scenario is paper-matlab-10 rescaled to N at ``--density`` times its density.
@@ -50,6 +53,14 @@ def proc_mb(pid: int, path: str, field: str) -> float | None:
     except (OSError, ValueError):
         return None
     return None
+
+
+def maps_scipy(pid: int) -> bool | None:
+    """Has the process mapped any of scipy's libraries (None if it is gone)?"""
+    try:
+        return "/scipy/" in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return None
 
 
 def rss_mb(pid: int) -> float | None:
@@ -84,6 +95,7 @@ def multi(n: int, rtf: float, max_sim: float, out: Path) -> dict:
     peaks: dict[int, float] = {}
     pss: dict[int, float] = {}
     names: dict[int, str] = {}
+    scipy_in: dict[int, bool] = {}
     while p.poll() is None:
         try:
             for c in json.loads((out / "pids.json").read_text()):
@@ -96,6 +108,9 @@ def multi(n: int, rtf: float, max_sim: float, out: Path) -> dict:
                 peaks[pid] = max(peaks.get(pid, 0.0), r)
             if q is not None:
                 pss[pid] = max(pss.get(pid, 0.0), q)
+            m = maps_scipy(pid)
+            if m is not None:
+                scipy_in[pid] = scipy_in.get(pid, False) or m
         time.sleep(0.5)
     wall = time.monotonic() - t0
     err = p.stderr.read().strip().splitlines()[-1:] if p.stderr else []
@@ -118,6 +133,8 @@ def multi(n: int, rtf: float, max_sim: float, out: Path) -> dict:
             "rss_vehicle_mean": sum(agents) / len(agents) if agents else None,
             "rss_vehicle_max": max(agents) if agents else None,
             "pss_vehicle_mean": sum(agents_pss) / len(agents_pss) if agents_pss else None,
+            "scipy_vehicles": sum(v for pid, v in scipy_in.items()
+                                  if names[pid].startswith("agent-")),
             "rss_world": max(world) if world else None, "cpu_s": cpu_total,
             "cpu_per_sim_s": cpu_total / t_end if t_end else None, "sim_s": t_end,
             "lag_p95_ms": (s.get("reaction_lag_ms") or {}).get("p95"),
@@ -128,7 +145,7 @@ def multi(n: int, rtf: float, max_sim: float, out: Path) -> dict:
 INPROC_CHILD = r"""
 import cProfile, json, pstats, resource, sys, time
 mem_gb, n, sim, wall_cap = float(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4])
-density, stub = float(sys.argv[5]), sys.argv[6] == "stub"
+density, stub, profile = float(sys.argv[5]), sys.argv[6] == "stub", sys.argv[7] == "profile"
 resource.setrlimit(resource.RLIMIT_AS, (int(mem_gb * 2**30),) * 2)
 from shoal import scenario as sc
 from shoal.launch import inproc, scaling, scenarios
@@ -146,8 +163,10 @@ t_init = time.perf_counter() - t0
 prof = cProfile.Profile()
 res = {"N": n, "init_s": t_init, "sim_s": 0.0, "wall_s": 0.0, "error": ""}
 def report():
-    st = pstats.Stats(prof)
-    top = sorted(st.stats.items(), key=lambda kv: -kv[1][2])[:3]
+    top = []
+    if profile:
+        st = pstats.Stats(prof)
+        top = sorted(st.stats.items(), key=lambda kv: -kv[1][2])[:3]
     res.update(sim_s=r.world.t, rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
                phases=dict(r.state.phase_counts()), handled=r.handled,
                top=[f"{k[0].rsplit('/', 2)[-1]}:{k[2]} {v[2]:.1f}s" for k, v in top])
@@ -155,7 +174,8 @@ def report():
     print(json.dumps(res), flush=True)
 t1 = time.perf_counter()
 try:
-    prof.enable()
+    if profile:
+        prof.enable()
     while r.world.t < sim - 1e-9 and time.perf_counter() - t1 < wall_cap:
         r.step()
     prof.disable()
@@ -168,9 +188,10 @@ report()
 
 
 def inproc(n: int, sim: float, wall_cap: float, mem_gb: float, density: float,
-           stub: bool = False) -> dict:
+           stub: bool = False, profile: bool = True) -> dict:
     p = subprocess.run([sys.executable, "-c", INPROC_CHILD, str(mem_gb), str(n), str(sim),
-                        str(wall_cap), str(density), "stub" if stub else "real"],
+                        str(wall_cap), str(density), "stub" if stub else "real",
+                        "profile" if profile else "plain"],
                        capture_output=True, text=True,
                        timeout=wall_cap + 600)
     last = [x for x in p.stdout.splitlines() if x.startswith("{")]
@@ -206,6 +227,9 @@ def main() -> int:
     a.add_argument("--stub", nargs="*", type=int, default=[1000],
                    help="in-process sizes also run with idle stub vehicles (runner + world "
                         "alone)")
+    a.add_argument("--profile", action=argparse.BooleanOptionalAction, default=True,
+                   help="in-process: run under cProfile (top functions; slows the run by"
+                        " about 2x: use --no-profile for the rtf)")
     a.add_argument("--out", default="runs/bench-scale")
     args = a.parse_args()
     print(f"machine: {os.cpu_count()} cores, load average "
@@ -219,6 +243,7 @@ def main() -> int:
                          fmt(r["rtf"], "{:.1f}x"), fmt(r["wall_s"]), fmt(r["sim_world"]),
                          fmt(r["sim_s"]), fmt(r["rss_vehicle_mean"]),
                          fmt(r["rss_vehicle_max"]), fmt(r["pss_vehicle_mean"]),
+                         str(r["scipy_vehicles"]),
                          fmt(r["rss_world"]), fmt(r["cpu_s"]),
                          fmt(r["cpu_per_sim_s"], "{:.3f}"), fmt(r["lag_p95_ms"]),
                          "yes" if r["converged"] else "no", fmt(r["t_cvg_s"]),
@@ -227,22 +252,25 @@ def main() -> int:
         print("\nmulti-process (shoal run)")
         print(table(["N", "target", "rtf world", "rtf seen", "wall s", "sim world",
                      "sim seen", "RSS/veh MB", "RSS max",
-                     "PSS/veh MB", "world MB", "CPU s", "CPU/sim s", "lag p95 ms", "conv", "t_cvg",
+                     "PSS/veh MB", "scipy in", "world MB", "CPU s", "CPU/sim s", "lag p95 ms", "conv", "t_cvg",
                      "exit", "error"], rows))
     if args.inproc and (args.inproc_sizes or args.stub):
         rows = []
         sizes = [(n, False) for n in args.inproc_sizes] + [(n, True) for n in args.stub]
         for n, stub in sizes:
-            r = inproc(n, args.inproc_sim, args.inproc_wall, args.mem_gb, args.density, stub)
+            r = inproc(n, args.inproc_sim, args.inproc_wall, args.mem_gb, args.density, stub,
+                       args.profile)
             rows.append([f"{n}{' stub' if stub else ''}", fmt(r.get("init_s")), fmt(r.get("sim_s")), fmt(r.get("wall_s")),
                          fmt(r.get("rtf"), "{:.2f}x"), fmt(r.get("rss_mb"), "{:.0f}"),
+                         fmt(r.get("handled"), "{:.0f}"),
                          " ".join(f"{k} {v}" for k, v in (r.get("phases") or {}).items()),
                          "; ".join(r.get("top") or []), r.get("error", "")])
             print(f"  inproc N={n} done", file=sys.stderr, flush=True)
         print(f"\nin-process (InprocRun, no recording, density x{args.density:g}, "
+              f"{'under cProfile' if args.profile else 'no profiler'}, "
               f"<= {args.inproc_sim:g} sim s, "
               f"<= {args.inproc_wall:g} wall s, <= {args.mem_gb:g} GB)")
-        print(table(["N", "init s", "sim s", "wall s", "rtf", "RSS MB", "phases",
+        print(table(["N", "init s", "sim s", "wall s", "rtf", "RSS MB", "events", "phases",
                      "top functions by own time", "error"], rows))
     return 0
 
