@@ -44,7 +44,7 @@ from .events import (
 from .membership import Membership, newer
 from .motion import MotionContext, control_loop, mission
 from .planning import Algorithms, EpochPlan, default_algorithms, make_plan
-from .radio import CONTROL, DATA, TxQueue
+from .radio import CONTROL, DATA, GUARD, TxQueue
 from .scan import ScanResult, scan
 from .share import Sharing
 
@@ -55,6 +55,10 @@ REPAIR_BASE, REPAIR_PER_N = 1.0, 0.1  # s: others wait U(base, base + per_n * N)
 REPAIR_HOLDOFF = 1.5  # s: requests for a table just (re)sent are stale heartbeats
 SHARE_HB_S = 3.0  # s: heartbeat period while sharing and not yet planned (they are the NACKs)
 SHARE_RETX = 3.0  # s: first retransmission of the own table, doubled up to heartbeat_s
+#: heartbeats at most one per HB_DUTY airtimes of a heartbeat: a big swarm's heartbeat
+#: (1000 vehicles: 389 bytes, 6.5 s at 500 bit/s) sent every SHARE_HB_S would take all of the
+#: modem's time and starve the tables (docs/scaling.md); small swarms are not affected
+HB_DUTY = 2.5
 RATE = {"join": 5.0, "announce": 3.0}
 
 
@@ -101,6 +105,8 @@ class Vehicle(Coordination):
         self._tab_heard: dict[int, float] = {}  # last fragment of an origin heard
         self._holders: set[int] = set()  # members whose heartbeat shows they hold my table
         self._last_ages = -1e18  # when a heartbeat last carried the age buckets
+        self._last_hb = -1e18  # when a heartbeat was last queued
+        self._gap: tuple[int, float] = (-1, 0.0)  # (roster size, least heartbeat spacing)
         self._retx = SHARE_RETX
         self._last: dict[str, float] = {}
         self._joiners: set[int] = set()
@@ -411,6 +417,14 @@ class Vehicle(Coordination):
         if heap:
             self._timer("repair", heap[0][0])
 
+    def _hb_gap(self) -> float:
+        """Least spacing of two heartbeats: HB_DUTY airtimes of one (roster-sized)."""
+        n = len(self.roster)
+        if self._gap[0] != n:
+            size = ac.hb_size(n, ac.best_age_bits(n, self.sc.channel.max_packet_bytes))
+            self._gap = (n, HB_DUTY * GUARD * self.txq.airtime(size))
+        return self._gap[1]
+
     def _heartbeat(self) -> bytes:
         """The heartbeat to send; it carries the age buckets once per ``heartbeat_s`` (the
         extra heartbeats of the sharing phase are acknowledgements and do without)."""
@@ -435,12 +449,17 @@ class Vehicle(Coordination):
         if name == "cmd":
             self.driver.on_deadline(self.now)
         elif name in ("hb", "hbsoon"):
+            gap = self._hb_gap()
+            if name == "hbsoon" and self.now < self._last_hb + gap:
+                self._timer("hbsoon", self._last_hb + gap)  # too soon for the air: later
+                return
             self._send(self._heartbeat(), CONTROL, "hb")
+            self._last_hb = self.now
             if name == "hb":
                 hb = self.sc.strategy.heartbeat_s
                 if self.phase == "share":
                     hb = min(hb, SHARE_HB_S)
-                self._timer("hb", self.now + hb * float(self.rng.uniform(0.9, 1.1)))
+                self._timer("hb", self.now + max(hb, gap) * float(self.rng.uniform(0.9, 1.1)))
                 self._check_lost()
         elif name == "status":
             self._publish()

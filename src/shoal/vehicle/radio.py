@@ -12,6 +12,7 @@ with a ``cancel`` predicate is dropped unsent if the predicate holds when its tu
 
 from __future__ import annotations
 
+import heapq
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -31,15 +32,20 @@ class _Item:
 
 
 class TxQueue:
+    """Items in a heap by (prio, order) with a key index, so a put, a replace and a pop are
+    O(log n) (a 1000-vehicle swarm queues hundreds of repair fragments per vehicle)."""
+
     def __init__(self, bitrate_bps: float):
         self.bitrate = float(bitrate_bps)
-        self._items: list[_Item] = []
+        self._heap: list[tuple[int, int, _Item]] = []
+        self._live: dict[int, _Item] = {}  # order -> item still queued
+        self._keyed: dict[object, _Item] = {}
         self._order = itertools.count()
         self.free_at = 0.0
         self.cancelled = 0
 
     def __len__(self) -> int:
-        return len(self._items)
+        return len(self._live)
 
     def airtime(self, nbytes: int) -> float:
         return 8.0 * nbytes / self.bitrate
@@ -47,25 +53,39 @@ class TxQueue:
     def put(self, payload: bytes, prio: int = DATA, key: object = None, phase: str = "",
             cancel: Callable[[], bool] | None = None) -> None:
         if key is not None:
-            for it in self._items:
-                if it.key == key:
-                    it.payload, it.phase = payload, phase
-                    it.cancel = cancel if it.cancel is not None else None
-                    return
-        self._items.append(_Item(prio, next(self._order), key, bytes(payload), phase, cancel))
+            it = self._keyed.get(key)
+            if it is not None:  # replaced in place: keeps its turn
+                it.payload, it.phase = payload, phase
+                it.cancel = cancel if it.cancel is not None else None
+                return
+        it = _Item(prio, next(self._order), key, bytes(payload), phase, cancel)
+        self._live[it.order] = it
+        if key is not None:
+            self._keyed[key] = it
+        heapq.heappush(self._heap, (it.prio, it.order, it))
 
     def has(self, key: object) -> bool:
-        return any(it.key == key for it in self._items)
+        return key in self._keyed
+
+    def _drop(self, it: _Item) -> None:
+        del self._live[it.order]
+        if it.key is not None and self._keyed.get(it.key) is it:
+            del self._keyed[it.key]
 
     def clear(self, prio: int | None = None) -> None:
-        self._items = [it for it in self._items if prio is not None and it.prio != prio]
+        for it in [it for it in self._live.values() if prio is None or it.prio == prio]:
+            self._drop(it)
+        self._heap = [e for e in self._heap if e[1] in self._live]
+        heapq.heapify(self._heap)
 
     def pop_due(self, now: float) -> list[tuple[bytes, str]]:
         """Packets whose turn has come by ``now`` (at most one per elapsed airtime)."""
         out = []
-        while self._items and self.free_at <= now + 1e-9:
-            it = min(self._items, key=lambda i: (i.prio, i.order))
-            self._items.remove(it)
+        while self._live and self.free_at <= now + 1e-9:
+            _, order, it = heapq.heappop(self._heap)
+            if self._live.get(order) is not it:
+                continue  # cleared
+            self._drop(it)
             if it.cancel is not None and it.cancel():
                 self.cancelled += 1
                 continue
