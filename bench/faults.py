@@ -3,6 +3,7 @@ safely, losing nothing?  (docs/reliability.md has the measured table.)
 
     /work/venv/bin/python bench/faults.py [--seeds 20] [--proc-seeds 20] [--fuzz 100000]
                                           [--kinds kill,loss,...] [--out DIR [--resume]]
+                                          [--scenario NAME] [--no-hull-clearing]
 
 Scenario: the tests' five-vehicle open-water swarm (tests/faults/conftest.py: heartbeat
 3 s, lost after 12 s, tolc-uncross).  Each seed moves the fault: victim ``seed % 5 + 1``,
@@ -13,6 +14,9 @@ start time 12 + (7 seed mod 30) s (scan, share, transit or after arrival).
 * real multi-process runs (``shoal run --fault``) of the process kinds (kill, restart,
   pause), ``--proc-seeds`` each, one after the other (the machine has two cores);
 * ``--fuzz N``: one ``shoal fuzz`` run with N payloads.
+* ``--scenario NAME``: the in-process runs on a shipped scenario instead (victim
+  ``seed % count + 1``, the same times); ``--no-hull-clearing``: an ablation, the planner
+  without its move off the hulls that hold no slot (docs/vehicle.md), in-process only.
 
 Columns: runs; complete (formation complete after the faults settled, within the liveness
 budget); max recover (sim s from the last heal to complete); lost (accounting
@@ -31,7 +35,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from shoal.launch import faults
+from shoal.launch import faults, scenarios
 
 from shoal import scenario as sc
 
@@ -42,7 +46,15 @@ from conftest import SMALL, N  # noqa: E402
 SHOAL = (sys.executable, "-m", "shoal.launch.cli")
 
 
+SCENARIO: list = [None]  # --scenario: a shipped scenario's name instead of SMALL
+
+
 def spec(kind: str, seed: int) -> list[str]:
+    n = N if SCENARIO[0] is None else scenarios.load(SCENARIO[0])[0].swarm.count
+    return _spec(kind, seed, n)
+
+
+def _spec(kind: str, seed: int, N: int) -> list[str]:  # noqa: N803
     v, at = seed % N + 1, 12 + (7 * seed) % 30
     other = v % N + 1
     return {
@@ -69,7 +81,9 @@ PROC_KINDS = ("kill", "restart", "crash-restart", "pause")
 
 
 def scenario(seed: int, specs: list[str]) -> sc.Scenario:
-    return faults.with_cli_faults(sc.loads(SMALL.format(seed=seed)), specs)
+    base = sc.loads(SMALL.format(seed=seed)) if SCENARIO[0] is None \
+        else scenarios.load(SCENARIO[0], seed=seed)[0]
+    return faults.with_cli_faults(base, specs)
 
 
 def row(summary: dict, crashed: bool) -> dict:
@@ -144,8 +158,20 @@ def main() -> int:
     p.add_argument("--out", default=None, help="keep the runs here (default: a temp dir)")
     p.add_argument("--resume", action="store_true",
                    help="reuse the runs already in --out (a bench cut short)")
+    p.add_argument("--scenario", default=None, metavar="NAME",
+                   help="in-process runs on this shipped scenario (default: the tests' swarm)")
+    p.add_argument("--no-hull-clearing", action="store_true",
+                   help="ablation: plan without moving the pattern off dead hulls")
     a = p.parse_args()
     kinds = [k for k in a.kinds.split(",") if k]
+    SCENARIO[0] = a.scenario
+    if a.scenario is not None and a.proc_seeds:
+        p.error("--scenario is for the in-process runs: add --proc-seeds 0")
+    if a.no_hull_clearing:
+        if a.proc_seeds:
+            p.error("--no-hull-clearing patches this process only: add --proc-seeds 0")
+        from shoal.vehicle import planning
+        planning._offset = lambda *args: None
     PROC_RTF[0] = a.proc_rtf
     tmp = Path(a.out) if a.out else Path(tempfile.mkdtemp(prefix="bench-faults-"))
     tmp.mkdir(parents=True, exist_ok=True)

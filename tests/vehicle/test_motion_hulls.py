@@ -156,3 +156,20 @@ def test_with_hulls_adds_only_the_hulls_without_a_slot():
         obstacles=((5.0, 5.0),))
     fp = frame_points(f, ME, 0.3)
     assert len(fp) == 1 + 8 and np.allclose(np.hypot(*(fp[1:] - [2.0, 0.0]).T), 0.3)
+
+
+def test_a_member_parked_at_its_slot_is_gone_round_at_once():
+    """Vehicle 1 sits on its own slot, right on vehicle 6's leg: it will not move, so there
+    is no giving way (it cost the reef runs minutes), only the detour."""
+    _, _, plan = setup((0, 0), None)
+    s1, s6 = np.asarray(plan.slot[1]), np.asarray(plan.slot[ME])
+    start = s1 + 4.0 * (s1 - s6) / np.hypot(*(s1 - s6))
+    sc, h, plan = setup(start, None)
+    h.adopt(ME, plan)
+    h.run(2000, stop=lambda h: h.vehicles[ME].phase == "arrived")
+    v = h.vehicles[ME]
+    assert v.ctx.hull_stops >= 1 and v.ctx.member_stops == 0, v.ctx.log
+    assert not any("gave way" in line for line in v.ctx.log), v.ctx.log
+    assert v.ctx.detours >= 1 and v.outcome == "arrived", v.ctx.log
+    assert closest(h, 1) > contact(sc)
+    assert dist_to_slot(h, plan) < 2 * scenario.eps_tr(sc), v.ctx.log

@@ -101,6 +101,7 @@ FAR_EPS = 3.0  # x eps_tr: beyond, strategy.step "estimate" moves by the undampe
 SECTOR_RANGE = 0.8  # x camera range: neighbours expected farther are not aimed at
 GIVE_WAY_S = 3.0  # s: a transit stopped by a member's hull waits this long (x 1 .. 1.75)
 GIVE_WAY_TRIES = 3
+PARKED = 0.3  # x d_e: a member seen this close to its slot counts as parked there
 
 Proc = Generator[Request, object, str]
 
@@ -183,19 +184,32 @@ def hamper_watch(ctx: MotionContext, heading: float, total: float, clear: float 
             if not corridor_blocked(frame.obstacles, heading, ahead, half):
                 ctx.hull_stops += 1
                 ctx.log.append(f"a hull in the corridor after {travelled:.2f} m")
-                mates = hull_outline([(d.x, d.y) for d in frame.neighbours
-                                      if d.id != ctx.me and d.id in ctx.plan.ord_of],
-                                     ctx.hull_radius)
+                mates = hull_outline(moving_members(ctx, frame), ctx.hull_radius)
                 ctx.member_stops += corridor_blocked(mates, heading, ahead, half)
         return hit
     return watch
 
 
+def moving_members(ctx: MotionContext, frame: wire.CameraFrame) -> list[tuple[float, float]]:
+    """Members seen in ``frame`` that are not parked at their slots (farther than
+    ``PARKED`` x d_e from where the plan puts them, as seen from the dead-reckoned position):
+    most likely on their legs, worth giving way to.  A parked one will not move: go round."""
+    pos = ctx.position()
+    out = []
+    for d in frame.neighbours:
+        if d.id != ctx.me and d.id in ctx.plan.slot:
+            sx, sy = ctx.plan.slot[d.id]
+            if math.hypot(d.x - (sx - pos[0]), d.y - (sy - pos[1])) > PARKED * ctx.sc.pattern.d_e:
+                out.append((d.x, d.y))
+    return out
+
+
 def transit(ctx: MotionContext) -> Proc:
     """Strategy 1 (1): along the planned leg; 'arrived' or 'hampered'.  Stopped by a
-    member's hull alone (a member on its own leg), the vehicle gives way: waits
-    ``GIVE_WAY_S`` (longer for higher ids, so two facing each other do not resume together)
-    and goes on to its dead-reckoned slot, up to ``GIVE_WAY_TRIES`` times."""
+    member's hull alone (a member on its own leg, :func:`moving_members`), the vehicle
+    gives way: waits ``GIVE_WAY_S`` (longer for higher ids, so two facing each other do not
+    resume together) and goes on to its dead-reckoned slot, up to ``GIVE_WAY_TRIES`` times;
+    within ``eps_tr`` of it, it has arrived (the settle loop corrects the rest)."""
     ctx.set_phase("transit")
     d, eta = ctx.plan.legs[ctx.me]
     if d <= 1e-6:
@@ -211,7 +225,7 @@ def transit(ctx: MotionContext) -> Proc:
         goal = ctx.slot - ctx.position()
         d, eta = float(np.hypot(*goal)), heading_of(goal)
         ctx.log.append(f"gave way to a member, {d:.2f} m to go")
-        if d <= 1e-3:
+        if d < eps_tr(ctx.sc):  # as close as a loop would stop: the settle loop takes over
             return "arrived"
     ctx.hampered = True
     ctx.log.append(f"hampered after {getattr(res, 'travelled_m', 0.0):.2f} m")
