@@ -396,7 +396,8 @@ class Vehicle(Coordination):
         self._repairs[origin] = (due, self.now)
         heapq.heappush(self._repair_heap, (due, origin))
         self._repair_mask |= 1 << self.sharing.index[origin]
-        self._timer("repair", min(self._timers.get("repair", due), due))
+        if due < self._timers.get("repair", float("inf")):  # else the armed one comes first
+            self._timer("repair", due)
 
     def _do_repairs(self) -> None:
         heap = self._repair_heap
