@@ -191,13 +191,15 @@ def hamper_watch(ctx: MotionContext, heading: float, total: float, clear: float 
 
 
 def moving_members(ctx: MotionContext, frame: wire.CameraFrame) -> list[tuple[float, float]]:
-    """Members seen in ``frame`` that are not parked at their slots (farther than
-    ``PARKED`` x d_e from where the plan puts them, as seen from the dead-reckoned position):
-    most likely on their legs, worth giving way to.  A parked one will not move: go round."""
+    """Members with a lower id (right of way: two vehicles must not both wait for the
+    other) seen in ``frame`` that are not parked at their slots (farther than ``PARKED`` x
+    d_e from where the plan puts them, as seen from the dead-reckoned position): most likely
+    on their legs, worth giving way to.  A parked one will not move, and a higher id gives
+    way itself: go round."""
     pos = ctx.position()
     out = []
     for d in frame.neighbours:
-        if d.id != ctx.me and d.id in ctx.plan.slot:
+        if d.id < ctx.me and d.id in ctx.plan.slot:
             sx, sy = ctx.plan.slot[d.id]
             if math.hypot(d.x - (sx - pos[0]), d.y - (sy - pos[1])) > PARKED * ctx.sc.pattern.d_e:
                 out.append((d.x, d.y))
@@ -206,9 +208,8 @@ def moving_members(ctx: MotionContext, frame: wire.CameraFrame) -> list[tuple[fl
 
 def transit(ctx: MotionContext) -> Proc:
     """Strategy 1 (1): along the planned leg; 'arrived' or 'hampered'.  Stopped by a
-    member's hull alone (a member on its own leg, :func:`moving_members`), the vehicle
-    gives way: waits ``GIVE_WAY_S`` (longer for higher ids, so two facing each other do not
-    resume together) and goes on to its dead-reckoned slot, up to ``GIVE_WAY_TRIES`` times;
+    member's hull alone (a member with a lower id on its own leg, :func:`moving_members`),
+    the vehicle gives way: waits ``GIVE_WAY_S`` (x 1 .. 1.75 by id) and goes on to its dead-reckoned slot, up to ``GIVE_WAY_TRIES`` times;
     within ``eps_tr`` of it, it has arrived (the settle loop corrects the rest)."""
     ctx.set_phase("transit")
     d, eta = ctx.plan.legs[ctx.me]
