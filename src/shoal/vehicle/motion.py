@@ -11,6 +11,13 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   ``strategy.hampered = "adwcc"`` (the paper), switches to ADWCC loops; with ``"detour"``
   (default, a deviation: docs/performance.md) it first goes around what it saw and resumes
   the leg (:func:`.detour.detour`), looping only near the goal.
+* **Hulls in the way** (a deviation: the paper watches obstacles only and has no dead
+  hulls).  Every vehicle in a frame counts as the points of its outline
+  (:func:`.scan.frame_points`) for every move's watch, the detour and the escape.  A
+  transit stopped by the hull of a lower-id member not parked at its slot
+  (:func:`moving_members`) gives way first (``GIVE_WAY_S``, ``GIVE_WAY_TRIES``) and then
+  loops after the settle wait.  In a loop, a hull whose vehicle holds no slot in the plan
+  (a dead one) is an obstacle of eq. 6 (:func:`with_hulls`), never a neighbour.
 * **ADWCC / consensus loop.**  scan -> vectors to perceived neighbours whose ord is in the
   plan -> ``update`` -> stop, or ``Go(|step|, angle(step))``.  Each vehicle loops on its own
   schedule (asynchronous).  Obstacle points of the scan are clustered (single linkage at the
