@@ -28,7 +28,8 @@ class Oracle:
         if not bits or src == self.me:
             return
         res, top = LOST / 2 ** bits, 2 ** bits - 1
-        rep = (now, {v: (b + 1) * res for v, b in zip(roster, ages) if b < top and v != src})
+        rep = (now, {v: (b + 1) * res for v, b in zip(roster, ages, strict=True)
+                    if b < top and v != src})
         self.reports.append(rep)
         self.latest[src] = rep
 
@@ -77,7 +78,7 @@ def test_bound_equals_the_all_reports_oracle_and_is_never_staler(seed):
             got = m.ages(roster, probe, bits)
             # equal except where the float bound sits exactly on a bucket edge
             assert all(g == w or abs(o.age(v, probe) / res - round(o.age(v, probe) / res))
-                       < 1e-9 for g, w, v in zip(got, want, roster))
+                       < 1e-9 for g, w, v in zip(got, want, roster, strict=True))
 
 
 def test_unknown_ids_and_rosters_of_any_iterable():
