@@ -237,6 +237,7 @@ class InprocRun:
                 a.alive = False
                 a.timers.clear()
                 self.state.liveliness(keys.alive(self.run_name, f"agent/{a.vid}"), False)
+                self.world.link_lost(a.vid)  # as the world process does when the token goes
                 if f.kind == "restart":  # a new process: a fresh Vehicle, powered on anew
                     fresh = Adapter(a.vid, self.s, self.run_name)
                     self.adapters[a.vid] = fresh

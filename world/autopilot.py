@@ -119,6 +119,13 @@ class Autopilots:
             raise TypeError(f"not a motion primitive: {action!r}")
         self.changed.add(k)
 
+    def failsafe(self, k: int, pos: np.ndarray) -> None:
+        """The vehicle's computer is gone (its process died): the firmware stops the primitive
+        and holds where the hull is, as an AUV's lost-link failsafe does, instead of driving
+        its last leg blind into the survivors."""
+        if self.mode[k] != IDLE:
+            self._finish(k, HOLD, "stopped", pos, "link-lost")
+
     def status(self, k: int) -> wire.Autopilot:
         """The report of hull ``k``.  Progress along the commanded heading is negative when
         the hull was pushed back (a current, a collision); the report says 0 then, since

@@ -203,6 +203,7 @@ class Loop:
             else:
                 self.vanished.append(rec)
                 self.event("vanished", {"vehicle": vid})
+                self.world.link_lost(vid)
 
     def event(self, kind: str, detail: dict) -> None:
         self.bus.publish(keys.world(self.run, "event"),

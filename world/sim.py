@@ -152,6 +152,15 @@ class World:
         else:
             self.autopilot.command(k, msg.seq, msg.action, self.t, self.physics.pos[k])
 
+    def link_lost(self, vid: int) -> None:
+        """Vehicle ``vid``'s process vanished (its liveliness token is gone): its autopilot's
+        lost-link failsafe holds the hull where it is (:meth:`Autopilots.failsafe`)."""
+        k = self._index.get(int(vid))
+        if k is not None:
+            self.autopilot.failsafe(k, self.physics.pos)
+            self._events.append(wire.Event(t=self.t, kind="failsafe",
+                                           detail={"vehicle": int(vid), "reason": "link-lost"}))
+
     # ------------------------------------------------------------------ faults
     def apply_fault(self, fault: dict) -> None:
         """Apply a channel / camera / compass fault now (a Ctl fault or a scheduled one).

@@ -222,3 +222,42 @@ def test_blackout_frames_fail_until_the_fault_ends_and_frame_floods_are_refused(
     for i in range(MAX_PENDING + 10):
         w.handle(3, "cmd", cmd(3, 100 + i, wire.Frame(), w.t))
     assert w.drops["cmd"] == {"frame_queue_full": 10}
+
+
+LONE = """
+name = "lone"
+seed = 2
+[swarm]
+count = 2
+positions = [[0.0, 0.0, 0.0], [0.0, 4.0, 90.0]]
+"""
+
+
+@pytest.mark.parametrize("lost", [False, True])
+def test_a_vehicle_whose_process_vanished_is_held_by_its_failsafe(lost):
+    """A killed vehicle's firmware stops its leg and holds (lost-link failsafe) instead of
+    driving the rest of its last Go blind; the control run drives the whole leg."""
+    w = World(scenario.loads(LONE, ["noise.move_frac=0.0"]), "r")
+    w.handle(1, "cmd", cmd(1, 3, wire.Go(distance_m=6.0, heading_deg=0.0)))
+    x0 = float(w.physics.pos[0, 0])
+    while float(w.physics.pos[0, 0]) - x0 < 1.5 and w.t < 30.0:
+        w.step()
+    at_loss = float(w.physics.pos[0, 0])
+    if lost:
+        w.link_lost(1)
+        w.link_lost(99)  # an id the world does not know: ignored
+    events, last = [], None
+    while w.t < 40.0:
+        for key, m in w.step():
+            if key == keys.world("r", "event"):
+                events.append(m)
+            if key == keys.agent("r", 1, "sense") and m.autopilot is not None:
+                last = m.autopilot
+    moved = float(w.physics.pos[0, 0]) - at_loss
+    if lost:
+        assert moved < 0.5 and (last.state, last.reason) == ("stopped", "link-lost")
+        assert [e.detail for e in events if e.kind == "failsafe"] == [
+            {"vehicle": 1, "reason": "link-lost"}]
+    else:
+        assert moved > 4.0 and last.state == "done"
+        assert not [e for e in events if e.kind == "failsafe"]
