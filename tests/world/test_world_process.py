@@ -43,6 +43,7 @@ class StandIn:
         self.drops = defaultdict(Counter)
         self.answer: list[int] = []
         self.faults: list[dict] = []
+        self.lost: list[int] = []
 
     def handle(self, vid, kind, data):
         try:
@@ -56,6 +57,9 @@ class StandIn:
             self.drops[kind][e.reason] += 1
             if kind == "tx":
                 self.channel.reject(self.t, vid, e.reason)
+
+    def link_lost(self, vid):  # static hulls: nothing to hold
+        self.lost.append(vid)
 
     def apply_fault(self, fault):
         if fault.get("kind") != "loss":
