@@ -19,12 +19,12 @@ from __future__ import annotations
 import argparse
 import faulthandler
 import os
-import signal
 import sys
 import threading
 import time
 
 import msgspec
+from shoal.launch.signals import StopFlag, stop_on_signals
 
 from shoal import keys, wire, zconf
 from shoal import scenario as sc
@@ -184,17 +184,10 @@ class Agent:
         st = self.vehicle.status()
         self.publish_status(msgspec.structs.replace(st, t=self.now), note="agent stopping")
 
-    def loop(self, stop: threading.Event) -> None:
+    def loop(self, stop: StopFlag) -> None:
         while not stop.is_set():
             if not self.poll():
                 stop.wait(IDLE_S)
-
-
-def _stop_flag() -> threading.Event:
-    stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
 
 
 def main(args: argparse.Namespace) -> int:
@@ -207,7 +200,7 @@ def main(args: argparse.Namespace) -> int:
     except (sc.ScenarioError, ValueError) as e:
         print(f"shoal agent: {e}", file=sys.stderr)
         return EXIT_USAGE
-    stop = _stop_flag()
+    stop = stop_on_signals()
     import zenoh
 
     session = zconf.open_session(zenoh, args, f"shoal agent {args.id}")

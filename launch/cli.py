@@ -7,11 +7,11 @@ Modules are imported lazily so ``shoal plan`` never loads zenoh or pymunk.
 """
 
 import argparse
-import faulthandler
 import importlib
-import signal
 import sys
 import threading
+
+from shoal.launch import signals
 
 SUBCOMMANDS = {
     "plan": ("shoal.launch.plan", "assign slots from initial positions (no swarm needed)"),
@@ -47,24 +47,14 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
 CLEAN_EARLY_TERM = ("agent",)
 
 
-def _exit_on_term() -> None:
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
-
-
-def _stacks_on_usr1() -> None:
-    """SIGUSR1 writes every thread's Python stack to stderr (the supervisor asks for it
-    before it SIGKILLs a child that did not stop: the log then says where it hung)."""
-    faulthandler.register(signal.SIGUSR1, all_threads=True)
-
-
 def main(argv: list[str] | None = None) -> int:
     entry = argv is None  # the process's own command line, not a call from Python
     argv = sys.argv[1:] if argv is None else argv
     first = next((a for a in argv if not a.startswith("-")), None)
     if entry and threading.current_thread() is threading.main_thread():
-        _stacks_on_usr1()
+        signals.stacks_on_usr1()
         if first in CLEAN_EARLY_TERM:
-            _exit_on_term()
+            signals.exit_on_term()
     parser = build_parser(first if first in SUBCOMMANDS else None)
     args = parser.parse_args(argv)
     mod = getattr(args, "_module", None)

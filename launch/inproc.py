@@ -35,7 +35,6 @@ from __future__ import annotations
 import heapq
 import json
 import os
-import signal
 import sys
 import time
 from pathlib import Path
@@ -57,6 +56,8 @@ from shoal.vehicle.events import (
     Transmit,
 )
 from shoal.vehicle.machine import Vehicle
+
+from .signals import Interrupt
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 #: process faults this runner applies itself (the world applies the channel/camera kinds)
@@ -326,29 +327,6 @@ class InprocRun:
 
 
 # ---------------------------------------------------------------------- the command
-class _Signals:
-    """SIGINT / SIGTERM set a flag the loop checks (the outputs are still written)."""
-
-    def __init__(self):
-        self.name: str | None = None
-        self._old = {}
-
-    def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._old[sig] = signal.signal(sig, self._set)
-        return self
-
-    def _set(self, signum, _frame):
-        self.name = signal.Signals(signum).name
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-
-    def __call__(self) -> str | None:
-        return self.name
-
-
 def execute(args, s: sc.Scenario, out: Path, run: str) -> int:
     """``shoal run --inproc``: run, write the outputs, print the table; the exit code."""
     from . import report, scenarios
@@ -376,7 +354,7 @@ def execute(args, s: sc.Scenario, out: Path, run: str) -> int:
                                        dict(rr.state.phase_counts()), err, s.swarm.count))
 
     converged = False
-    with _Signals() as sig:
+    with Interrupt() as sig:
         try:
             converged = r.run(progress if bar.enabled else None, sig)
         except Exception as e:  # a bug must still leave a summary saying what happened

@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import json
 import re
-import signal
 import socket
 import sys
 import time
@@ -33,6 +32,7 @@ from shoal import scenario as sc
 
 from . import faults, scenarios
 from .progress import Progress, format_line
+from .signals import Interrupt
 from .state import RunState
 from .supervisor import ProcSpec, Supervisor, SupervisorError, describe_exit
 
@@ -183,29 +183,6 @@ def is_bus_key(run: str, count: int, key: str) -> bool:
 
 
 # ------------------------------------------------------------------------ the run
-class Interrupt:
-    """SIGINT / SIGTERM to the launcher set a flag; the loops check it."""
-
-    def __init__(self):
-        self.signal: str | None = None
-        self._old = {}
-
-    def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            self._old[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def _handle(self, signum, _frame):
-        self.signal = signal.Signals(signum).name
-
-    def __exit__(self, *exc):
-        for sig, old in self._old.items():
-            signal.signal(sig, old)
-
-    def __call__(self) -> bool:
-        return self.signal is not None
-
-
 class Launch:
     """One run: processes, the launcher's zenoh session, the recorder, the state."""
 

@@ -20,15 +20,14 @@ import argparse
 import importlib
 import json
 import os
-import signal
 import sys
-import threading
 import time
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
 import msgspec
+from shoal.launch.signals import stop_on_signals
 
 from shoal import keys, wire, zconf
 from shoal import scenario as sc
@@ -143,7 +142,7 @@ class Loop:
     """Drives one World over one Bus; keeps the adapter's own counters for world.json."""
 
     def __init__(self, world, bus: Bus, scenario: sc.Scenario, run: str,
-                 stop: threading.Event, pacer_factory=Pacer):
+                 stop, pacer_factory=Pacer):
         self.world, self.bus, self.scenario, self.run = world, bus, scenario, run
         self.stop, self.pacer_factory = stop, pacer_factory
         self.pacer: Pacer | None = None
@@ -306,13 +305,6 @@ def camera_videos(world, args) -> list:
             for vid in ids]
 
 
-def _stop_flag() -> threading.Event:
-    stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
-
-
 def main(args: argparse.Namespace) -> int:
     try:
         keys.prefix(args.run)
@@ -322,7 +314,7 @@ def main(args: argparse.Namespace) -> int:
     except (sc.ScenarioError, ValueError, ImportError) as e:
         print(f"shoal world: {e}", file=sys.stderr)
         return EXIT_USAGE
-    stop = _stop_flag()
+    stop = stop_on_signals()
     import zenoh
 
     session = zconf.open_session(zenoh, args, "shoal world")

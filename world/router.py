@@ -15,12 +15,11 @@ import argparse
 import json
 import os
 import selectors
-import signal
 import subprocess
 import sys
-import threading
 import time
 
+from shoal.launch.signals import stop_on_signals
 from shoal.world import acl
 
 from shoal import zconf
@@ -61,13 +60,6 @@ def build_config(zenoh_config_cls, args: argparse.Namespace):
     return conf
 
 
-def _stop_flag() -> threading.Event:
-    stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
-    return stop
-
-
 def main(args: argparse.Namespace) -> int:
     args.listen = args.listen or [zconf.DEFAULT_ENDPOINT]
     for ep in args.listen:
@@ -80,7 +72,7 @@ def main(args: argparse.Namespace) -> int:
         return EXIT_USAGE
     if args.auth_dir is None:
         print("shoal router: no --auth-dir: running WITHOUT access control", file=sys.stderr)
-    stop = _stop_flag()
+    stop = stop_on_signals()
     import zenoh
 
     try:

@@ -64,9 +64,9 @@ def hung_at_shutdown():
     named function (the stack dump must name it)."""
     import signal
 
-    from shoal.launch import cli
+    from shoal.launch import signals
 
-    cli._stacks_on_usr1()
+    signals.stacks_on_usr1()
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     print("ready", flush=True)
     time.sleep(60)

@@ -1,0 +1,78 @@
+"""Signal plumbing shared by every ``shoal`` process (router, world, agent, launcher tools).
+
+:class:`StopFlag` is what SIGTERM / SIGINT set.  It is a plain attribute, not a
+``threading.Event``: a Python signal handler runs on the main thread between bytecodes, and
+``Event.set()`` called from it while the main thread is inside ``Event.wait()`` tries to take
+the lock that ``wait`` holds - the process deadlocks and ignores every later SIGTERM (seen:
+2 of 55 agents SIGKILLed at a run's end; their stack dumps showed ``set`` inside ``wait``).
+"""
+
+from __future__ import annotations
+
+import faulthandler
+import signal
+import sys
+import time
+
+
+class StopFlag:
+    """Set once by a signal (or by :meth:`set` from any thread); polled by the main loops."""
+
+    def __init__(self) -> None:
+        self._set = False
+
+    def set(self, *_: object) -> None:
+        self._set = True
+
+    def is_set(self) -> bool:
+        return self._set
+
+    def wait(self, seconds: float) -> bool:
+        """Sleep ``seconds`` (a signal's handler runs meanwhile); returns :meth:`is_set`."""
+        if not self._set:
+            time.sleep(seconds)
+        return self._set
+
+
+def stop_on_signals(sigs=(signal.SIGTERM, signal.SIGINT)) -> StopFlag:
+    """A :class:`StopFlag` that ``sigs`` set (call from the main thread)."""
+    flag = StopFlag()
+    for sig in sigs:
+        signal.signal(sig, flag.set)
+    return flag
+
+
+def exit_on_term() -> None:
+    """Until the process installs its own handler, SIGTERM is a clean ``exit 0``."""
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+
+
+def stacks_on_usr1() -> None:
+    """SIGUSR1 writes every thread's Python stack to stderr (the supervisor asks for it
+    before it SIGKILLs a child that did not stop: the log then says where it hung)."""
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
+
+
+class Interrupt:
+    """``with Interrupt() as why:`` - SIGINT / SIGTERM record their name instead of killing
+    (the launcher and the in-process runner then stop everything and still write their
+    outputs); ``why()`` is that name, or None.  The previous handlers come back on exit."""
+
+    def __init__(self) -> None:
+        self.signal: str | None = None
+        self._old: dict = {}
+
+    def __enter__(self) -> Interrupt:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._old[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def _handle(self, signum, _frame) -> None:
+        self.signal = signal.Signals(signum).name
+
+    def __exit__(self, *exc) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+    def __call__(self) -> str | None:
+        return self.signal
