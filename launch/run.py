@@ -34,7 +34,7 @@ from . import faults, scenarios
 from .progress import Progress, format_line
 from .signals import Interrupt
 from .state import RunState
-from .supervisor import ProcSpec, Supervisor, SupervisorError, describe_exit
+from .supervisor import ProcSpec, Supervisor, SupervisorError, child_env, describe_exit
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 SECRET = "<secret>"
@@ -192,7 +192,8 @@ class Launch:
         self.acl = creds is not None
         self.endpoint = f"tcp/127.0.0.1:{port}"
         self.state = RunState(run, s.swarm.count)
-        self.sup = Supervisor(out / "logs", secrets=tuple(creds.values()) if creds else ())
+        self.sup = Supervisor(out / "logs", env=child_env(),
+                              secrets=tuple(creds.values()) if creds else ())
         n = s.swarm.count
         self.ready_timeout = args.ready_timeout or (20.0 + 0.5 * n)
         tty = {"auto": None, "always": True, "never": False}[args.progress]

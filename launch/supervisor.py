@@ -100,6 +100,21 @@ def describe_exit(code: int | None) -> str:
     return f"exit code {code}"
 
 
+#: numeric libraries' thread pools, one thread each in every child: a run is already one
+#: process per vehicle, and N processes each spinning a multi-threaded OpenBLAS on a few
+#: cores starve one another (a 55-vehicle run on 2 cores stalled in the frame's lstsq)
+THREAD_POOLS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def child_env(base: dict[str, str] | None = None) -> dict[str, str]:
+    """``base`` (default ``os.environ``) with every :data:`THREAD_POOLS` variable the user
+    did not set put to 1."""
+    env = dict(os.environ if base is None else base)
+    for k in THREAD_POOLS:
+        env.setdefault(k, "1")
+    return env
+
+
 class Supervisor:
     """Owns every child process of a run; :meth:`shutdown` leaves none behind."""
 

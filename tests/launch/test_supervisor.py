@@ -83,3 +83,16 @@ def test_a_child_stuck_at_shutdown_leaves_its_stacks_in_its_log(tmp_path):
     assert c.exit_code == -9 and c.signalled == ["SIGTERM", "SIGUSR1", "SIGKILL"]
     err = c.err_path.read_text()
     assert "hung_at_shutdown" in err and "Current thread" in err
+
+
+def test_children_get_single_threaded_numeric_pools_unless_the_user_chose(tmp_path):
+    from shoal.launch.supervisor import THREAD_POOLS, child_env
+
+    env = child_env({"PATH": "/bin", "OMP_NUM_THREADS": "4"})
+    assert env["OMP_NUM_THREADS"] == "4" and env["PATH"] == "/bin"
+    assert all(env[k] == "1" for k in THREAD_POOLS if k != "OMP_NUM_THREADS")
+    sup = Supervisor(tmp_path, env=child_env())
+    c = sup.start(ProcSpec("x", (PY, "-c", "import os; print(os.environ['OPENBLAS_NUM_THREADS'])")))
+    c.popen.wait(20)
+    assert c.out_path.read_text().strip() == __import__("os").environ.get("OPENBLAS_NUM_THREADS",
+                                                                          "1")
