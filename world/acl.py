@@ -37,11 +37,12 @@ def vehicle_user(i: int) -> str:
 
 
 def make_credentials(count: int) -> dict[str, str]:
-    """Users ``world``, ``launcher``, ``vehicle1..count`` with random passwords."""
+    """Users ``world``, ``launcher``, ``vehicle1..count`` with random passwords (never
+    starting with ``-``: ``--password X`` would read such an X as an option)."""
     if count < 1:
         raise ValueError(f"count must be >= 1, got {count}")
     users = [WORLD, LAUNCHER] + [vehicle_user(i) for i in vehicle_ids(count)]
-    return {u: secrets.token_urlsafe(18) for u in users}
+    return {u: "k" + secrets.token_urlsafe(18) for u in users}
 
 
 def write_auth_dir(directory: str | os.PathLike, creds: dict[str, str]) -> Path:

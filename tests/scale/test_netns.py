@@ -188,7 +188,7 @@ def test_six_vehicles_over_veth_links_then_one_link_cut(tmp_path):
                                      f"--password={creds['world']}", "--out", str(tmp_path)])
         mon = procs.start("monitor", net.w, [sys.executable, str(MONITOR), "--run", RUN,
                                              "--count", str(N), "--connect", local,
-                                             "--password", creds["launcher"]],
+                                             f"--password={creds['launcher']}"],
                           stdout=subprocess.PIPE)
         for i in range(1, N + 1):
             procs.start(f"agent-{i}", net.v[i], [

@@ -56,6 +56,10 @@ def test_credentials_and_auth_dir(tmp_path):
         acl.write_auth_dir(tmp_path / "bad", {"a:b": "x"})
     with pytest.raises(ValueError):
         acl.make_credentials(0)
+    # a password is passed on command lines: one starting with "-" reads as an option
+    # (a CI run's monitor died of it: about 1 in 64 token_urlsafe strings start with "-")
+    many = [p for _ in range(200) for p in acl.make_credentials(8).values()]
+    assert not any(p.startswith("-") for p in many)
 
 
 def test_generated_rules_confine_each_vehicle_to_its_own_keys(tmp_path):

@@ -140,7 +140,7 @@ def world_cmd(scn, ep, out, creds=None, world_class=STANDIN, extra=()):
            "--run", RUN, "--connect", ep, "--out", str(out), "--world-class", world_class,
            "--connect-timeout-ms", "1000", *extra]
     if creds:
-        cmd += ["--user", "world", "--password", creds["world"]]
+        cmd += ["--user", "world", f"--password={creds['world']}"]
     return cmd
 
 
