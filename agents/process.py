@@ -91,7 +91,7 @@ class Agent:
         let a stalled process (SIGSTOP, a starved core) run its clock through the queued
         Senses, fire its heartbeat timer and declare every peer lost while their packets
         were still queued behind (docs/reliability.md)."""
-        batch: list[tuple[float, int, str, object, float]] = []
+        batch: list[tuple[str, object, float]] = []
         n = 0
         for kind, sub in self.subs.items():
             for _ in range(FIFO_CAPACITY):  # bounded: a flood cannot starve the timers
@@ -101,9 +101,9 @@ class Agent:
                 t_recv = self.clock()
                 msg = self.decode(kind, s.payload.to_bytes())
                 if msg is not None:
-                    batch.append((float(msg.t), len(batch), kind, msg, t_recv))
-        batch.sort(key=lambda b: (b[0], b[1]))
-        for _, _, kind, msg, t_recv in batch:
+                    batch.append((kind, msg, t_recv))
+        batch.sort(key=lambda b: float(b[1].t))  # list.sort is stable
+        for kind, msg, t_recv in batch:
             self.on_decoded(kind, msg, t_recv)
         return n
 
@@ -123,11 +123,6 @@ class Agent:
             self._drop(f"{kind}_misaddressed")
             return None
         return msg
-
-    def on_message(self, kind: str, data: bytes, t_recv: float) -> None:
-        msg = self.decode(kind, data)
-        if msg is not None:
-            self.on_decoded(kind, msg, t_recv)
 
     def on_decoded(self, kind: str, msg, t_recv: float) -> None:
         self.now = max(self.now, float(msg.t))

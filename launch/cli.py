@@ -9,7 +9,6 @@ Modules are imported lazily so ``shoal plan`` never loads zenoh or pymunk.
 import argparse
 import importlib
 import sys
-import threading
 
 from shoal.launch import signals
 
@@ -51,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
     entry = argv is None  # the process's own command line, not a call from Python
     argv = sys.argv[1:] if argv is None else argv
     first = next((a for a in argv if not a.startswith("-")), None)
-    if entry and threading.current_thread() is threading.main_thread():
+    if entry:
         signals.stacks_on_usr1()
         if first in CLEAN_EARLY_TERM:
             signals.exit_on_term()

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import msgspec
-from shoal.launch.signals import stop_on_signals
+from shoal.launch.signals import StopFlag, stop_on_signals
 
 from shoal import keys, wire, zconf
 from shoal import scenario as sc
@@ -142,7 +142,7 @@ class Loop:
     """Drives one World over one Bus; keeps the adapter's own counters for world.json."""
 
     def __init__(self, world, bus: Bus, scenario: sc.Scenario, run: str,
-                 stop, pacer_factory=Pacer):
+                 stop: StopFlag, pacer_factory=Pacer):
         self.world, self.bus, self.scenario, self.run = world, bus, scenario, run
         self.stop, self.pacer_factory = stop, pacer_factory
         self.pacer: Pacer | None = None
