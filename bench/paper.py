@@ -68,11 +68,16 @@ def fig7(d: Path) -> None:
         print(f"not converged: {', '.join(bad)}")
 
 
-def table1(d: Path) -> None:
-    rows = results.read(d / "results.csv")
+def grouped(d: Path, key: str) -> dict[str, list[dict]]:
+    """The rows of ``d/results.csv`` by the value of column ``key``."""
     by = defaultdict(list)
-    for r in rows:
-        by[r["controller"]].append(r)
+    for r in results.read(d / "results.csv"):
+        by[r[key]].append(r)
+    return by
+
+
+def table1(d: Path) -> None:
+    by = grouped(d, "controller")
     print(f"Table 1 ({d}):")
     print(f"{'controller':<11}{'runs':>5}{'conv':>5}{'max d med':>10}{'max d':>8}{'paper':>8}"
           f"{'max phi med':>12}{'max phi':>8}{'paper':>8}{'t_cvg min-max':>15}{'median':>8}"
@@ -92,10 +97,7 @@ def table1(d: Path) -> None:
 
 
 def assign(d: Path) -> None:
-    rows = results.read(d / "results.csv")
-    by = defaultdict(list)
-    for r in rows:
-        by[r["assignment"]].append(r)
+    by = grouped(d, "assignment")
     print(f"Assignments inside full runs ({d}):")
     print(f"{'assignment':<14}{'runs':>5}{'conv':>5}{'t_cvg med':>10}{'min-max':>14}"
           f"{'dist/run':>9}{'longest':>8}{'crossings':>10}{'runs w/ x':>10}")
