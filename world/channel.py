@@ -84,6 +84,51 @@ class _Tx:
     payload: bytes
 
 
+@dataclass(slots=True)
+class _Block:
+    """The packets of one transmission still in the water, sorted by (arrival t, seq):
+    ``dup`` marks duplicate copies; ``head`` is the first not yet handed out."""
+
+    pid: int
+    src: int
+    t_sent: float
+    payload: bytes
+    t: np.ndarray
+    seq: np.ndarray
+    dst: np.ndarray
+    dup: np.ndarray
+    head: int = 0
+
+
+@dataclass(frozen=True, slots=True)
+class Arrivals:
+    """Deliveries as columns (:meth:`AcousticChannel.poll_columns`), in arrival order:
+    row i is packet (pid[i], dst[i]) from src[i], sent at t_sent[i], arriving at t[i],
+    carrying ``payloads[block[i]]``; ``dup[i]`` marks a duplicate copy."""
+
+    pid: np.ndarray
+    src: np.ndarray
+    dst: np.ndarray
+    t_sent: np.ndarray
+    t: np.ndarray
+    dup: np.ndarray
+    block: np.ndarray
+    payloads: tuple[bytes, ...]
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def deliveries(self) -> list[Delivery]:
+        pl = self.payloads
+        return [Delivery(p, VehicleId(s), VehicleId(d), ts, t, pl[b]) for p, s, d, ts, t, b in
+                zip(self.pid.tolist(), self.src.tolist(), self.dst.tolist(),
+                    self.t_sent.tolist(), self.t.tolist(), self.block.tolist(), strict=True)]
+
+
+_EMPTY_I = np.zeros(0, dtype=np.int64)
+_EMPTY_F = np.zeros(0, dtype=np.float64)
+
+
 def _id_or_minus1(v: int) -> int:
     """An id as stored in the fate table (an absurd id from bad input becomes -1)."""
     return int(v) if 0 <= int(v) < 2**62 else -1
@@ -101,12 +146,15 @@ class AcousticChannel:
         self._idset = frozenset(self.ids)
         self._others: dict[VehicleId, tuple[VehicleId, ...]] = {}  # broadcast receivers
         self._pids = itertools.count()
-        self._seq = itertools.count()  # tie-breaker for heaps: deterministic FIFO order
+        self._seq = 0  # tie-breaker for heaps (deterministic FIFO order): the next number
         self._now = 0.0
         self._modem_free = {i: 0.0 for i in self.ids}  # end of the last scheduled airtime
         self._waiting = {i: 0 for i in self.ids}  # transmissions queued, not yet started
         self._starts: list[tuple[float, int, _Tx]] = []  # heap of pending transmissions
-        self._arrivals: list[tuple[float, int, Delivery, bool]] = []  # heap (t, seq, d, dup)
+        #: packets in the water, one block per transmission (:class:`_Block`), as a heap of
+        #: (next arrival t, its seq, block number, block)
+        self._arrivals: list[tuple[float, int, int, _Block]] = []
+        self._nblocks = 0
         self._partition: tuple[dict[int, int], int, bool, float] | None = None
         self._bursts: dict[str, tuple[float, float]] = {}
         self.packets_sent = 0
@@ -160,23 +208,34 @@ class AcousticChannel:
     def poll(self, now: float, positions: Mapping[VehicleId, tuple[float, float]]
              ) -> list[Delivery]:
         """Every delivery (and duplicate copy) due by ``now``, in arrival order."""
+        return self.poll_columns(now, positions).deliveries()
+
+    def poll_columns(self, now: float, positions: Mapping[VehicleId, tuple[float, float]]
+                     ) -> Arrivals:
+        """:meth:`poll` as columns (no object per packet): what the world loop uses."""
         self._advance(now, positions)
-        out: list[Delivery] = []
-        firsts: list[Delivery] = []
+        taken: list[tuple[_Block, int, int]] = []
         arrivals = self._arrivals
         while arrivals and arrivals[0][0] <= now:
-            _, _, d, dup = heapq.heappop(arrivals)
-            if dup:
-                self.duplicates += 1
-            else:
-                firsts.append(d)
-            out.append(d)
-        if firsts:
-            self.packets_delivered += len(firsts)
-            self._in_flight -= len(firsts)
-            self._fates([d.pid for d in firsts], [d.src for d in firsts],
-                        [d.dst for d in firsts], [d.t for d in firsts], 0)
-        return out
+            _, _, _, b = heapq.heappop(arrivals)
+            end = int(np.searchsorted(b.t, now, side="right"))
+            taken.append((b, b.head, end))
+            b.head = end
+            if end < len(b.t):
+                self._push(b)
+        if not taken:
+            return Arrivals(_EMPTY_I, _EMPTY_I, _EMPTY_I, _EMPTY_F, _EMPTY_F,
+                            np.zeros(0, dtype=bool), _EMPTY_I, ())
+        cols = _gather(taken)
+        n_dup = int(cols.dup.sum())
+        self.duplicates += n_dup
+        first = ~cols.dup
+        n_first = len(cols) - n_dup
+        if n_first:
+            self.packets_delivered += n_first
+            self._in_flight -= n_first
+            self._fates(cols.pid[first], cols.src[first], cols.dst[first], cols.t[first], 0)
+        return cols
 
     def set_partition(self, groups: Iterable[Iterable[int]], one_way: bool, until: float) -> None:
         """Cut links between groups until sim time ``until`` (transmissions starting before).
@@ -216,10 +275,16 @@ class AcousticChannel:
             self._waiting[tx.src] -= 1
             self._in_flight -= len(tx.receivers)
             self._record(tx.pid, tx.src, tx.receivers, self._now, "in_flight")
-        for _, _, d, dup in sorted(self._arrivals):
-            if not dup:
-                self._in_flight -= 1
-                self._record(d.pid, d.src, (d.dst,), self._now, "in_flight")
+        if self._arrivals:
+            left = [(b, b.head, len(b.t)) for _, _, _, b in self._arrivals]
+            cols = _gather(left)
+            first = ~cols.dup
+            n = int(first.sum())
+            if n:
+                self._in_flight -= n
+                self.dropped["in_flight"] = self.dropped.get("in_flight", 0) + n
+                self._fates(cols.pid[first], cols.src[first], cols.dst[first],
+                            np.full(n, self._now), self._code("in_flight"))
         self._arrivals.clear()
 
     def accounting(self) -> dict:
@@ -269,7 +334,8 @@ class AcousticChannel:
         self.transmissions += 1
         self.bytes_sent += len(payload)
         tx = _Tx(pid, src, receivers, start, air, payload)
-        heapq.heappush(self._starts, (start, next(self._seq), tx))
+        heapq.heappush(self._starts, (start, self._seq, tx))
+        self._seq += 1
 
     def _advance(self, now: float, positions) -> None:
         now = float(now)
@@ -301,9 +367,9 @@ class AcousticChannel:
         if n == 0:
             return
         p0 = positions.get(tx.src)
-        pos = [positions.get(r) for r in tx.receivers]
-        absent = np.array([p is None or p0 is None for p in pos])
-        xy = np.array([p if p is not None else (np.nan, np.nan) for p in pos], dtype=float)
+        xy, absent = _positions_of(positions, tx.receivers)
+        if p0 is None:
+            absent[:] = True
         d = np.hypot(*(xy - (np.asarray(p0, dtype=float) if p0 is not None else np.nan)).T)
         u = self.rng.random((5, n))  # loss, duplicate, reorder?, reorder delay, dup delay
         p_loss = np.clip(cfg.loss + cfg.loss_per_100m * d / 100.0 + self._active("loss", t0),
@@ -326,14 +392,26 @@ class AcousticChannel:
         arrive = (t0 + tx.airtime + d / cfg.sound_speed_mps + self._active("delay", t0)
                   + np.where(u[2] < reorder_p, u[3] * cfg.reorder_delay_s, 0.0))
         dup = u[1] < dup_p
-        for k in np.flatnonzero(ok):
-            dv = Delivery(tx.pid, tx.src, VehicleId(int(rx[k])), t0, float(arrive[k]),
-                          tx.payload)
-            heapq.heappush(self._arrivals, (dv.t, next(self._seq), dv, False))
-            if dup[k]:
-                t_dup = dv.t + float(u[4, k]) * cfg.reorder_delay_s
-                copy = Delivery(dv.pid, dv.src, dv.dst, t0, t_dup, tx.payload)
-                heapq.heappush(self._arrivals, (t_dup, next(self._seq), copy, True))
+        ks = np.flatnonzero(ok)
+        # numbering as if each packet, then its copy, took the next heap number in turn
+        cnt = 1 + dup[ks]
+        seq0 = self._seq + np.cumsum(cnt) - cnt
+        self._seq += int(cnt.sum())
+        kd = ks[dup[ks]]
+        t_first = arrive[ks]
+        t_copy = arrive[kd] + u[4, kd] * cfg.reorder_delay_s
+        t = np.concatenate([t_first, t_copy])
+        seq = np.concatenate([seq0, seq0[dup[ks]] + 1])
+        dst = np.concatenate([rx[ks], rx[kd]])
+        isdup = np.concatenate([np.zeros(len(ks), dtype=bool), np.ones(len(kd), dtype=bool)])
+        order = np.lexsort((seq, t))
+        self._push(_Block(int(tx.pid), int(tx.src), t0, tx.payload, t[order], seq[order],
+                          dst[order], isdup[order]))
+
+    def _push(self, b: _Block) -> None:
+        h = b.head
+        heapq.heappush(self._arrivals, (float(b.t[h]), int(b.seq[h]), self._nblocks, b))
+        self._nblocks += 1
 
     def _drop_now(self, pid: int, src: int, dsts, t: float, reason: str) -> None:
         self.packets_sent += len(dsts)
@@ -341,17 +419,57 @@ class AcousticChannel:
 
     def _record(self, pid: int, src: int, dsts, t: float, reason: str) -> None:
         self.dropped[reason] = self.dropped.get(reason, 0) + len(dsts)
+        n = len(dsts)
+        self._fates([pid] * n, [int(src)] * n, [int(d) for d in dsts], [t] * n,
+                    self._code(reason))
+
+    def _code(self, reason: str) -> int:
         code = self._codes.get(reason)
         if code is None:
             code = self._codes[reason] = len(self._names)
             self._names.append(reason)
-        n = len(dsts)
-        self._fates([pid] * n, [int(src)] * n, [int(d) for d in dsts], [t] * n, code)
+        return code
 
     def _fates(self, pids, srcs, dsts, ts, code: int) -> None:
-        """Append decided packets to the columnar fate table."""
-        self._f_pid.extend(pids)
-        self._f_src.extend(srcs)
-        self._f_dst.extend(dsts)
-        self._f_t.extend(ts)
+        """Append decided packets to the columnar fate table (lists or numpy columns)."""
+        if isinstance(pids, np.ndarray):
+            self._f_pid.frombytes(pids.astype(np.int64).tobytes())
+            self._f_src.frombytes(np.asarray(srcs, dtype=np.int64).tobytes())
+            self._f_dst.frombytes(np.asarray(dsts, dtype=np.int64).tobytes())
+            self._f_t.frombytes(np.asarray(ts, dtype=np.float64).tobytes())
+        else:
+            self._f_pid.extend(pids)
+            self._f_src.extend(srcs)
+            self._f_dst.extend(dsts)
+            self._f_t.extend(ts)
         self._f_code.extend([code] * len(pids))
+
+
+def _gather(parts: list[tuple[_Block, int, int]]) -> Arrivals:
+    """Rows [lo, hi) of each block, merged into one arrival order (t, then seq)."""
+    sl = [(b, slice(lo, hi)) for b, lo, hi in parts]
+    t = np.concatenate([b.t[s] for b, s in sl])
+    seq = np.concatenate([b.seq[s] for b, s in sl])
+    block = np.concatenate([np.full(s.stop - s.start, i, dtype=np.int64)
+                            for i, (_, s) in enumerate(sl)])
+    order = np.lexsort((seq, t)) if len(parts) > 1 else np.arange(len(t))
+    block = block[order]
+    pid = np.array([b.pid for b, _ in sl], dtype=np.int64)[block]
+    src = np.array([b.src for b, _ in sl], dtype=np.int64)[block]
+    t_sent = np.array([b.t_sent for b, _ in sl], dtype=np.float64)[block]
+    dst = np.concatenate([b.dst[s] for b, s in sl])[order]
+    dup = np.concatenate([b.dup[s] for b, s in sl])[order]
+    return Arrivals(pid, src, dst, t_sent, t[order], dup, block,
+                    tuple(b.payload for b, _ in sl))
+
+
+def _positions_of(positions, ids: tuple) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 2) positions of ``ids`` (NaN where unknown) and the mask of the unknown ones:
+    in one numpy gather when ``positions`` offers ``take(ids)`` (the world's live view)."""
+    take = getattr(positions, "take", None)
+    if take is not None:
+        return take(ids)
+    pos = [positions.get(r) for r in ids]
+    absent = np.array([p is None for p in pos], dtype=bool)
+    xy = np.array([p if p is not None else (np.nan, np.nan) for p in pos], dtype=float)
+    return xy.reshape(len(ids), 2), absent

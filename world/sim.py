@@ -51,6 +51,7 @@ class _LivePositions(Mapping):
 
     def __init__(self, pos: np.ndarray, index: dict[int, int]):
         self._pos, self._index = pos, index
+        self._rows: dict[tuple, np.ndarray] = {}  # receivers tuple -> row indices
 
     def __getitem__(self, vid) -> tuple[float, float]:
         k = self._index[int(vid)]
@@ -62,6 +63,20 @@ class _LivePositions(Mapping):
 
     def __iter__(self) -> Iterator[VehicleId]:
         return (VehicleId(v) for v in self._index)
+
+    def take(self, ids: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """Positions of ``ids`` as an (n, 2) array (NaN for an unknown id) and the mask of
+        the unknown ones: one gather (the channel's fan-out to every receiver)."""
+        rows = self._rows.get(ids)
+        if rows is None:
+            rows = np.array([self._index.get(int(v), -1) for v in ids], dtype=np.intp)
+            if len(self._rows) > 4 * len(self._index) + 16:
+                self._rows.clear()
+            self._rows[ids] = rows
+        absent = rows < 0
+        xy = self._pos[np.where(absent, 0, rows)]
+        xy[absent] = np.nan
+        return xy.reshape(len(ids), 2), absent
 
     def __len__(self) -> int:
         return len(self._index)
@@ -298,9 +313,13 @@ class World:
         for k in sorted(due):
             for frame in frames.get(k) or [None]:
                 out.append((self._sense_keys[k], self._sense(k, frame)))
-        for d in self.channel.poll(self.t, self.positions()):
-            out.append((self._rx_keys[int(d.dst)], wire.Rx(
-                dst=d.dst, src=d.src, pid=d.pid, t_sent=d.t_sent, t=d.t, payload=d.payload)))
+        a = self.channel.poll_columns(self.t, self.positions())
+        if len(a):
+            rkeys, pl, rx = self._rx_keys, a.payloads, wire.Rx
+            out.extend((rkeys[d], rx(dst=d, src=s, pid=p, t_sent=ts, t=t, payload=pl[b]))
+                       for p, s, d, ts, t, b in zip(
+                           a.pid.tolist(), a.src.tolist(), a.dst.tolist(), a.t_sent.tolist(),
+                           a.t.tolist(), a.block.tolist(), strict=True))
         return out
 
     def _sense(self, k: int, frame: wire.CameraFrame | None) -> wire.Sense:
