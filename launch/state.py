@@ -60,12 +60,17 @@ class RunState:
         self.epoch_start: dict[int, float] = {}
         #: messages refused: "status_spoofed" (a Status whose src is not its key's id)
         self.dropped: Counter = Counter()
+        self._parsed: dict[str, tuple | None] = {}
 
     # ------------------------------------------------------------------ feeding
     def feed(self, key: str, msg) -> None:
         """Account one decoded wire message received on ``key``."""
         self.by_kind[type(msg).__name__] += 1
-        parsed = keys.parse_agent(key)
+        parsed = self._parsed.get(key, False)
+        if parsed is False:  # a key is parsed once (a run has a few per vehicle)
+            parsed = keys.parse_agent(key)
+            if len(self._parsed) < 100_000:
+                self._parsed[key] = parsed
         if parsed is not None and parsed[1] in keys.AGENT_KINDS_OUT:
             self.senders[int(parsed[0])] += 1
         if isinstance(msg, wire.Clock):

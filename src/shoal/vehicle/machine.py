@@ -60,6 +60,9 @@ SHARE_RETX = 3.0  # s: first retransmission of the own table, doubled up to hear
 #: modem's time and starve the tables (docs/scaling.md); small swarms are not affected
 HB_DUTY = 2.5
 RATE = {"join": 5.0, "announce": 3.0}
+#: counter of a decoded packet's kind, by its type (what ``ac.kind_of`` names its bytes)
+_RX_COUNTER = {ac.TabFragment: "rx_tab", ac.Heartbeat: "rx_hb", ac.EpochAnnounce: "rx_epoch",
+               ac.Join: "rx_join"}
 
 
 class Vehicle(Coordination):
@@ -168,8 +171,8 @@ class Vehicle(Coordination):
                     self._tab_seen[f.origin] = self.now
                 except ac.PacketError:
                     pass
-        if len(self.txq):
-            self._timer("tx", self.txq.free_at)
+        if len(self.txq) and self._timers.get("tx") != float(self.txq.free_at):
+            self._timer("tx", self.txq.free_at)  # (armed already: not again per message)
 
     def _in_roster(self, v: int) -> bool:
         """``v in self.roster`` in O(1) (a set rebuilt when the roster tuple changes)."""
@@ -339,7 +342,7 @@ class Vehicle(Coordination):
         except ac.PacketError as e:
             self.counters[f"rx_drop_{e.reason}"] += 1
             return
-        self.counters[f"rx_{ac.kind_of(rx.payload)}"] += 1
+        self.counters[_RX_COUNTER[type(pkt)]] += 1  # = f"rx_{ac.kind_of(rx.payload)}"
         self.members.heard(rx.src, self.now)
         if isinstance(pkt, ac.TabFragment):
             self._on_tab(pkt)

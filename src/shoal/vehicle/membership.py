@@ -125,7 +125,9 @@ class Membership:
     # ---------------------------------------------------------------- evidence in
     def heard(self, src: int, now: float) -> None:
         if src != self.me:
-            self.last_heard[src] = max(now, self.last_heard.get(src, now))
+            t = self.last_heard.get(src)
+            if t is None or now > t:
+                self.last_heard[src] = now
             self._dirty.add(src)
 
     def report(self, src: int, now: float, roster: Sequence[int], ages: Sequence[int],
@@ -137,7 +139,10 @@ class Membership:
         b = np.asarray(ages, dtype=np.int64)
         if b.shape != idx.shape:
             raise ValueError(f"{b.size} ages for a roster of {idx.size}")
-        self._queue.setdefault((id(idx), age_bits), (idx, []))[1].append((now, src, b))
+        q = self._queue.get((id(idx), age_bits))
+        if q is None:
+            q = self._queue[(id(idx), age_bits)] = (idx, [])
+        q[1].append((now, src, b))
         self._queued += 1
         if self._queued >= MAX_QUEUED:
             self._fold()

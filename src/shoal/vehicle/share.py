@@ -114,7 +114,8 @@ class Sharing:
         frags[f.index] = f
         if len(frags) < f.nfrag:
             return False
-        entries = tuple(e for k in range(f.nfrag) for e in frags[k].entries)
+        entries = f.entries if f.nfrag == 1 else tuple(
+            e for k in range(f.nfrag) for e in frags[k].entries)
         if len(entries) != f.count:
             versions.pop(f.version)
             return False
