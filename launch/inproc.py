@@ -134,24 +134,28 @@ class InprocRun:
         (bytes, None, reason) when it does not decode: then it is recorded as ``raw``, as
         the recorder does, and a vehicle drops it, as the agent does."""
         data = wire.encode(msg)
-        ns = int(round(self.world.t * 1e9))  # publish time = sim time: deterministic
+        rec = self.recorder
         try:
             got = wire.decode(data)
         except wire.WireError as e:
             self.invalid[e.reason] = self.invalid.get(e.reason, 0) + 1
-            if self.recorder is not None:
-                self.recorder.write_raw(key, data, e.reason, ns)
+            if rec is not None:
+                rec.write_raw(key, data, e.reason, self._ns())
             return data, None, e.reason
         self.state.feed(key, got)
-        if self.recorder is not None:
-            self.recorder.write(key, got, ns)
+        if rec is not None:
+            rec.write(key, got, self._ns())
         return data, got, ""
+
+    def _ns(self) -> int:
+        """Publish time of a message = the sim time, in ns (deterministic)."""
+        return int(round(self.world.t * 1e9))
 
     # ------------------------------------------------------------------ vehicles
     def _record(self, key: str, msg) -> None:
         """Record ``msg`` on ``key`` without feeding the run state (for subclasses)."""
         if self.recorder is not None:
-            self.recorder.write(key, msg, int(round(self.world.t * 1e9)))
+            self.recorder.write(key, msg, self._ns())
 
     def _undecodable(self, a: Adapter, kind: str, reason: str) -> None:
         """A Sense / Rx for ``a`` that did not decode: dropped and counted, as the agent does."""

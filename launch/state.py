@@ -20,6 +20,8 @@ import numpy as np
 from shoal import keys, wire
 
 ARRIVED = "arrived"
+#: message types the run state only counts (every Sense and Rx of a run)
+_QUIET = frozenset({wire.Sense, wire.Rx, wire.Cmd, wire.Tx})
 
 
 @dataclass
@@ -73,6 +75,8 @@ class RunState:
                 self._parsed[key] = parsed
         if parsed is not None and parsed[1] in keys.AGENT_KINDS_OUT:
             self.senders[int(parsed[0])] += 1
+        if type(msg) in _QUIET:  # the bulk of a big run: counted above, nothing else
+            return
         if isinstance(msg, wire.Clock):
             self.t = max(self.t, msg.t)
             self.clock_rtf, self.steps = msg.rtf, msg.step

@@ -90,3 +90,23 @@ def test_unknown_ids_and_rosters_of_any_iterable():
     assert m.coordinator((), 3.0) is None and m.coordinator([7], 3.0) is None
     with pytest.raises(ValueError):
         m.report(900, 3.0, (5, 7), (1,), 2)
+
+
+def test_report_offsets_are_the_formula_and_never_stale_for_mutable_ages():
+    from shoal.vehicle.membership import report_offsets
+
+    rng = np.random.default_rng(3)
+    for bits in (1, 2, 4):
+        top = 2 ** bits - 1
+        ages = rng.integers(0, top + 1, 50)
+        ages.flags.writeable = False
+        off = report_offsets(ages, bits, LOST)
+        want = [-((b + 1) * (LOST / 2 ** bits)) if b < top else -math.inf for b in ages]
+        assert off.tolist() == want and report_offsets(ages, bits, LOST) is off  # memoised
+        t = 123.456  # t + offset is the very float t - (b + 1) * res
+        assert (t + off).tolist() == [t - (b + 1) * (LOST / 2 ** bits) if b < top else -math.inf
+                                      for b in ages]
+    mutable = [0, 1, 2]
+    first = report_offsets(mutable, 2, LOST).tolist()
+    mutable[0] = 3  # the same list object, changed: must not be served from the memo
+    assert report_offsets(mutable, 2, LOST).tolist() == [-math.inf] + first[1:]

@@ -30,6 +30,7 @@ coordinators that both act (a partition) produce distinct, ordered epochs.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Iterable, Sequence
 
 import numpy as np
@@ -38,6 +39,35 @@ from .acoustic import Epoch
 
 #: reports queued before they are folded in anyway (bounds the memory held)
 MAX_QUEUED = 128
+#: heartbeats whose report offsets are memoised (shared by every receiver of a broadcast)
+OFFSETS_CACHE = 4096
+_offsets: OrderedDict[tuple[int, int, float], tuple[np.ndarray, np.ndarray]] = OrderedDict()
+
+
+def report_offsets(ages: np.ndarray, age_bits: int, lost_after_s: float) -> np.ndarray:
+    """``-(b + 1) * res`` per member of one heartbeat's age buckets ``b`` (``-inf`` for the
+    top bucket: no evidence), so the evidence a report heard at ``t`` gives is ``t +``
+    this (the same float as ``t - (b + 1) * res``: IEEE subtraction adds the negation).
+
+    A pure function of its arguments, memoised on the ages array object (decoded once per
+    payload): the thousand receivers of a broadcast compute it once (docs/scaling.md)."""
+    frozen = isinstance(ages, tuple) or (isinstance(ages, np.ndarray)
+                                         and not ages.flags.writeable)
+    key = (id(ages), int(age_bits), float(lost_after_s))
+    hit = _offsets.get(key) if frozen else None
+    if hit is not None and hit[0] is ages:
+        _offsets.move_to_end(key)
+        return hit[1]
+    res, top = lost_after_s / 2 ** age_bits, 2 ** age_bits - 1
+    b = np.asarray(ages, dtype=np.int64).reshape(-1)
+    off = np.where(b < top, -((b + 1) * res), -np.inf)
+    off.flags.writeable = False
+    if not frozen:  # a mutable sequence may change under the same id: not memoised
+        return off
+    _offsets[key] = (ages, off)  # holds ``ages``: its id cannot be reused while cached
+    if len(_offsets) > OFFSETS_CACHE:
+        _offsets.popitem(last=False)
+    return off
 
 
 def epoch_key(e: Epoch) -> tuple[int, int]:
@@ -65,8 +95,10 @@ class Membership:
         self._key: object = None
         self._idx = np.zeros(0, dtype=np.intp)
         self._dirty: set[int] = set()  # heard since the last fold
-        # queued reports: (roster index array, age_bits) -> [(t, src, ages)]
-        self._queue: dict[tuple[int, int], tuple[np.ndarray, list]] = {}
+        # queued reports: id(roster index array) -> (it, id -> column, [(t, src, offsets)])
+        self._queue: dict[int, tuple[np.ndarray, dict[int, int], list]] = {}
+        self._cols_key: np.ndarray | None = None
+        self._cols: dict[int, int] = {}
         self._queued = 0
 
     @property
@@ -94,12 +126,13 @@ class Membership:
             ev = self._evidence
             ev[ids] = np.maximum(ev[ids], t)
             self._dirty.clear()
-        for (_, age_bits), (idx, reps) in self._queue.items():
-            res, top = self.lost_after_s / 2 ** age_bits, 2 ** age_bits - 1
-            b = np.stack([a for _, _, a in reps])  # reports x roster
-            t = np.array([t for t, _, _ in reps])[:, None]
-            src = np.array([s for _, s, _ in reps])[:, None]
-            val = np.where((b < top) & (idx[None, :] != src), t - (b + 1) * res, -np.inf)
+        for idx, cols, reps in self._queue.values():
+            val = np.stack([off for _, _, off in reps])  # reports x roster
+            val += np.array([t for t, _, _ in reps])[:, None]
+            own = [(r, cols[s]) for r, (_, s, _) in enumerate(reps) if s in cols]
+            if own:  # a source's report of itself is no evidence (it was heard directly)
+                rows, cs = zip(*own, strict=True)
+                val[list(rows), list(cs)] = -np.inf
             ev[idx] = np.maximum(ev[idx], val.max(axis=0))
         self._queue.clear()
         self._queued = 0
@@ -116,6 +149,12 @@ class Membership:
         if isinstance(roster, tuple):
             self._key, self._idx = roster, idx
         return idx
+
+    def _columns(self, idx: np.ndarray) -> dict[int, int]:
+        """id -> position in ``idx`` (cached with the roster's index array)."""
+        if idx is not self._cols_key:
+            self._cols_key, self._cols = idx, {v: k for k, v in enumerate(idx.tolist())}
+        return self._cols
 
     def _ages(self, idx: np.ndarray, now: float) -> np.ndarray:
         age = now - self.evidence[idx]  # (folds the queue)
@@ -136,13 +175,13 @@ class Membership:
         if not age_bits or src == self.me:
             return
         idx = self._index(roster)
-        b = np.asarray(ages, dtype=np.int64)
-        if b.shape != idx.shape:
-            raise ValueError(f"{b.size} ages for a roster of {idx.size}")
-        q = self._queue.get((id(idx), age_bits))
+        off = report_offsets(ages, age_bits, self.lost_after_s)
+        if off.shape != idx.shape:
+            raise ValueError(f"{off.size} ages for a roster of {idx.size}")
+        q = self._queue.get(id(idx))
         if q is None:
-            q = self._queue[(id(idx), age_bits)] = (idx, [])
-        q[1].append((now, src, b))
+            q = self._queue[id(idx)] = (idx, self._columns(idx), [])
+        q[2].append((now, src, off))
         self._queued += 1
         if self._queued >= MAX_QUEUED:
             self._fold()
