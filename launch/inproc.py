@@ -12,8 +12,10 @@ One iteration (sim time t -> t + dt):
 1. ``World.step()`` -> the step's outbound messages, in the world's deterministic order
    (events, clock + truth, every Sense in id order, Rx in arrival order);
 2. each message in that order: world messages go to the run state (and ``run.mcap``); a
-   Sense or Rx goes to its vehicle, ``Vehicle.handle(event, t)``, and that vehicle's
-   actions are applied at once and in order — ``SendCmd`` and ``Transmit`` become the
+   Sense goes to its vehicle, ``Vehicle.handle(event, t)``; then each vehicle's Rx of the
+   step, in arrival order, as one ``RxBatch`` (each reception handled at its own ``Rx.t``;
+   the vehicles in the order of their first Rx; a single Rx, or a vehicle paused or not
+   yet on, gets ``RxEvent`` s).  A vehicle's actions are applied at once and in order — ``SendCmd`` and ``Transmit`` become the
    bytes of a ``Cmd`` / ``Tx`` handed to ``World.handle`` (the same decode path as the bus),
    ``Publish`` a Status for the run state, ``SetTimer`` an entry in a timer heap.  Every
    message is encoded and decoded strictly, as on the bus: one that does not decode is
@@ -47,6 +49,7 @@ from shoal import scenario as sc
 from shoal.rng import stream
 from shoal.vehicle.events import (
     Publish,
+    RxBatch,
     RxEvent,
     SendCmd,
     SenseEvent,
@@ -183,6 +186,21 @@ class InprocRun:
             self._execute(a, a.vehicle.handle(event, now), now)
         self._lag(self.clock() - t0)
 
+    def _deliver_rx(self, a: Adapter, rxs: list[wire.Rx]) -> None:
+        """A vehicle's receptions of one step, as one :class:`RxBatch` (one by one if it
+        is paused or not yet powered on: the first message powers it on)."""
+        if not a.alive:
+            return
+        if len(rxs) == 1 or not a.started or a.paused_until > self.world.t:
+            for rx in rxs:
+                self._deliver(a, rx)
+            return
+        a.received += len(rxs)
+        now = float(rxs[-1].t)
+        t0 = self.clock()
+        self._execute(a, a.vehicle.handle(RxBatch(tuple(rxs)), now), now)
+        self._lag(self.clock() - t0)
+
     def _lag(self, dt: float) -> None:
         self.handled += 1
         if self.n_lags < LAG_SAMPLES:
@@ -261,6 +279,7 @@ class InprocRun:
 
     # ------------------------------------------------------------------ the loop
     def step(self) -> None:
+        batches: dict[int, list[wire.Rx]] = {}  # each vehicle's Rx of this step, in order
         for key, msg in self.world.step():
             _, got, reason = self._bus(key, msg)
             dst = getattr(msg, "dst", None)
@@ -271,8 +290,16 @@ class InprocRun:
                 continue
             if got is None:
                 self._undecodable(a, "sense" if isinstance(msg, wire.Sense) else "rx", reason)
+            elif type(got) is wire.Rx:
+                b = batches.get(a.vid)
+                if b is None:
+                    batches[a.vid] = [got]
+                else:
+                    b.append(got)
             else:
                 self._deliver(a, got)
+        for vid, rxs in batches.items():  # the world sends every Sense of a step first
+            self._deliver_rx(self.adapters[vid], rxs)
         self._fire_timers()
         if self._faults or self._paused:
             self._process_faults()

@@ -27,11 +27,22 @@ class RxEvent:
 
 
 @dataclass(frozen=True, slots=True)
+class RxBatch:
+    """Several receptions at once, in arrival order (``Rx.t`` non-decreasing): handled as
+    the same ``RxEvent`` s one after another, each at its own ``Rx.t``, except that the
+    actions come back together and the send queue is emptied once, at the end.  The
+    in-process runner hands a vehicle everything it received in one world step this way
+    (at 1 000 vehicles a step brings each one hundreds of packets)."""
+
+    rxs: tuple[wire.Rx, ...]
+
+
+@dataclass(frozen=True, slots=True)
 class TimerEvent:
     name: str
 
 
-Event = Start | SenseEvent | RxEvent | TimerEvent
+Event = Start | SenseEvent | RxEvent | RxBatch | TimerEvent
 
 
 # ------------------------------------------------------------------------ actions

@@ -33,6 +33,7 @@ from .driver import Driver
 from .events import (
     Event,
     Publish,
+    RxBatch,
     RxEvent,
     SendCmd,
     SenseEvent,
@@ -119,9 +120,20 @@ class Vehicle(Coordination):
 
     # ================================================================ entry point
     def handle(self, event: Event, now: float) -> list:
-        self.now = max(self.now, float(now))
         self._out = []
-        if isinstance(event, Start):
+        if type(event) is RxBatch:  # each reception at its own time, then ``now``
+            if self.started:
+                on_rx = self._on_rx
+                for rx in event.rxs:
+                    t = float(rx.t)
+                    if t > self.now:
+                        self.now = t
+                    on_rx(rx)
+            event = None
+        self.now = max(self.now, float(now))
+        if event is None:
+            pass
+        elif isinstance(event, Start):
             if not self.started:
                 self._start()
         elif isinstance(event, SenseEvent):
