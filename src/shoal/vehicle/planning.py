@@ -24,8 +24,9 @@ which implementation it runs; :func:`default_algorithms` binds the project's mod
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
@@ -107,8 +108,39 @@ def _component(algo: Algorithms, tables, roster: Sequence[int]):
         return _solve(algo, tables, best)
 
 
+#: plans memoised by their whole input (make_plan is a pure function of it)
+PLAN_CACHE = 4
+_plans: OrderedDict[tuple, EpochPlan] = OrderedDict()
+
+
 def make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epoch: Epoch,
               digest: int, sc: Scenario, algo: Algorithms) -> EpochPlan:
+    """The epoch's plan from the agreed tables (frame, Alg. 1 assignment, hull offset).
+
+    Memoised on the whole input (every table entry, the roster, the epoch, the pattern,
+    the assignment method, the hull clearance and the algorithms): in one process - the
+    in-process runner - the N members of an epoch plan from the same agreed tables and
+    the first one's result serves the others (each gets its own copy), where N vehicles
+    would each have solved the same 1 000-node frame.  A vehicle process plans once per
+    epoch either way.  docs/scaling.md."""
+    try:
+        key = (tuple(sorted((int(v), tuple(tuple(e) for e in tables[v])) for v in roster)),
+               tuple(epoch), int(digest), sc.pattern, sc.strategy.assignment,
+               hull_clearance(sc), algo)
+        hash(key)
+    except (TypeError, KeyError):  # unhashable or incomplete input: no memo
+        return _make_plan(tables, roster, epoch, digest, sc, algo)
+    hit = _plans.get(key)
+    if hit is None:
+        hit = _plans[key] = _make_plan(tables, roster, epoch, digest, sc, algo)
+        if len(_plans) > PLAN_CACHE:
+            _plans.popitem(last=False)
+    return replace(hit, **{f.name: dict(getattr(hit, f.name)) for f in fields(hit)
+                           if isinstance(getattr(hit, f.name), dict)})
+
+
+def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epoch: Epoch,
+               digest: int, sc: Scenario, algo: Algorithms) -> EpochPlan:
     roster = sorted(int(v) for v in roster)
     tabs = {v: [(int(j), float(x), float(y)) for j, x, y in tables[v]] for v in roster}
     sol = _component(algo, tabs, roster)
