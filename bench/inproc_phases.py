@@ -20,7 +20,7 @@ from shoal.launch import inproc, scaling, scenarios
 
 from shoal import scenario as sc
 
-COUNTERS = ("tx_hb", "tx_tab", "repairs_sent", "plans")
+COUNTERS = ("tx_hb", "tx_tab", "retransmits", "repairs_sent", "plans", "rx_hb", "rx_tab")
 
 
 def line(r: inproc.InprocRun, wall: float) -> str:
