@@ -54,7 +54,11 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   reach 2 r exceeds the standoff, would otherwise hold the vehicle off a reachable slot at
   an equilibrium short of ``eps_tr``), and stops when that move is below ``eps_tr``, made
   no new best error in ``STUCK_LOOPS`` loops, or was cut short by the obstacle: *arrived,
-  slot blocked* (logged, ``ctx.slot_blocked``).  Moves of a loop are watched with a clearance of one hull
+  slot blocked* (logged, ``ctx.slot_blocked``) - the last two only within ``2 r + 2
+  standoff`` of the slot, where the free spot is: farther off, a cut move or no progress
+  means something else in the way (a parked member, a neighbour and not an obstacle point,
+  so the free goal does not know it), and the loop escapes (Fig. 7 seeds 37 and 87 used to
+  stop 5.8 m off).  Moves of a loop are watched with a clearance of one hull
   length (not ``strategy.clearance_m``): the loop must be able to come close to a rock by
   its slot; the obstacle term keeps it off.
 * **Mean stop** (``strategy.stop_rule = "mean"``, default; a deviation).  The bounded rule
@@ -346,11 +350,18 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
         near = bool(len(obst)) and float(np.min(np.hypot(obst[:, 0], obst[:, 1]))) \
             < 2 * sc.strategy.clearance_m
         stuck = prog.observe(err, step, near and not blocked and err > FAR_EPS * eps, near)
-        if blocked and (float(np.hypot(*step)) < eps or prog.since_best >= STUCK_LOOPS
-                        or cut):
+        # the free spot of a blocked slot lies within 2 r + standoff of it: only there can
+        # a cut move or no progress mean "the rock by the slot"; farther away it is
+        # something in the way (a parked hull the free goal does not know): go round it
+        by_slot = err < 2 * r + 2 * standoff
+        if blocked and (float(np.hypot(*step)) < eps
+                        or by_slot and (prog.since_best >= STUCK_LOOPS or cut)):
             ctx.slot_blocked = True
             ctx.log.append(f"loop {ctx.loops}: stop by the obstacle, slot blocked")
             return "arrived"
+        if blocked and not by_slot and (cut or prog.since_best >= STUCK_LOOPS):
+            stuck, blocked = True, False
+            ctx.log.append(f"loop {ctx.loops}: {err:.2f} m from a blocked slot, no way: escape")
         if stuck and not blocked:
             goal = step / max(np.hypot(*step), 1e-9) * max(err, float(np.hypot(*step)))
             yield from escape(ctx, points, goal)
