@@ -316,7 +316,7 @@ class World:
         a = self.channel.poll_columns(self.t, self.positions())
         if len(a):
             rkeys, pl, rx = self._rx_keys, a.payloads, wire.Rx
-            out.extend((rkeys[d], rx(dst=d, src=s, pid=p, t_sent=ts, t=t, payload=pl[b]))
+            out.extend((rkeys[d], rx(d, s, p, ts, t, pl[b]))  # Rx's field order
                        for p, s, d, ts, t, b in zip(
                            a.pid.tolist(), a.src.tolist(), a.dst.tolist(), a.t_sent.tolist(),
                            a.t.tolist(), a.block.tolist(), strict=True))

@@ -117,3 +117,29 @@ def test_lacking_lists_tables_the_peer_misses():
     b = Sharing(EPOCH, ROSTER, 2)
     b.set_own(tabs[2])
     assert sorted(a.lacking(hb(b, digest=0))) == [1, 3, 4]
+
+
+def test_digest_is_blake2b_of_the_documented_byte_layout():
+    """The digest packs, per origin, (origin, count) then each sorted entry as (id, x cm,
+    y cm): checked against a reference that packs one field group at a time."""
+    import hashlib
+    import struct
+
+    def reference(epoch, roster, tables):
+        h = hashlib.blake2b(digest_size=8)
+        h.update(struct.pack("<HH", *epoch))
+        h.update(struct.pack(f"<{len(roster)}H", *roster))
+        for origin in roster:
+            ents = sorted(tables[origin])
+            h.update(struct.pack("<HH", origin, len(ents)))
+            for j, x, y in ents:
+                h.update(struct.pack("<Hhh", j, round(x * 100), round(y * 100)))
+        return int.from_bytes(h.digest()[:4], "little") or 1
+
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        roster = list(range(1, int(rng.integers(1, 30)) + 1))
+        tables = {o: tuple((int(rng.integers(1, 60)), float(rng.uniform(-300, 300)),
+                            float(np.round(rng.uniform(-300, 300), 2)))
+                           for _ in range(int(rng.integers(0, 15)))) for o in roster}
+        assert digest_of((3, 1), roster, tables) == reference((3, 1), roster, tables)

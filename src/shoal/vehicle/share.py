@@ -34,11 +34,11 @@ def digest_of(epoch: Epoch, roster: Sequence[int], tables: dict[int, tuple[Entry
     h = hashlib.blake2b(digest_size=8)
     h.update(struct.pack("<HH", *epoch))
     h.update(struct.pack(f"<{len(roster)}H", *roster))
-    for origin in roster:
+    for origin in roster:  # one pack per origin (the same bytes as one per entry)
         ents = sorted(tables[origin])
-        h.update(struct.pack("<HH", origin, len(ents)))
-        for j, x, y in ents:
-            h.update(struct.pack("<Hhh", j, round(x * 100), round(y * 100)))
+        h.update(struct.pack(f"<HH{'Hhh' * len(ents)}", origin, len(ents),
+                             *[v for j, x, y in ents for v in (j, round(x * 100),
+                                                               round(y * 100))]))
     d = int.from_bytes(h.digest()[:4], "little")
     return d or 1
 
