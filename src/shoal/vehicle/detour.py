@@ -8,9 +8,11 @@ Both are generator procedures (see :mod:`.primitives`) driven by the machine.
   always on the same side), turning further away ``ESCAPE_TURN_DEG`` at a time while the
   way ahead is blocked, in legs of ``clamp(clearance, 0.5, 1) m``; after each leg look
   towards the goal and leave as soon as the corridor to the goal is clear up to the camera
-  range or to ``GOAL_ZONE`` hull lengths short of the goal (leaving at the first free metre
-  led straight back into a U-shaped trap in the tests; looking all the way kept a vehicle
-  whose slot lies by a rock going round that rock and away from it); give up after ``ESCAPE_MAX_LEGS`` legs or ``ESCAPE_MAX_D`` x d_e.
+  range or, from farther than ``GOAL_ZONE`` hull lengths, up to that distance short of the
+  goal (leaving at the first free metre led straight back into a U-shaped trap in the
+  tests; looking all the way kept a vehicle whose slot lies by a rock going round that rock
+  and away from it; looking short from nearer let a vehicle stopped by a hull by its slot
+  leave at once, back into the same hull); give up after ``ESCAPE_MAX_LEGS`` legs or ``ESCAPE_MAX_D`` x d_e.
 * **Detour** (:func:`detour`), a deviation from the paper's Strategy 1 (2), which switches
   a hampered vehicle to ADWCC loops where it stands: each loop is a full scan, and far from
   the slot the loops crawl (docs/performance.md measures it).  The hampered vehicle knows
@@ -90,10 +92,12 @@ def escape(ctx, obstacles, goal: np.ndarray, count: bool = True
         if isinstance(f, wire.CameraFrame) and f.ok:
             pts = frame_points(f, ctx.me, ctx.hull_radius)
             obst = np.vstack([obst, pts])
-            # up to the goal's neighbourhood: a slot by a rock is reached by the loops'
-            # blocked-slot rule, its rock must not keep the escape going round and away
-            look = min(max(float(np.hypot(*goal)) - GOAL_ZONE * sc.vehicle.length_m, 0.0)
-                       + tip, sc.camera.range_m)
+            # from beyond the goal's neighbourhood only up to it: a slot by a rock is
+            # reached by the loops' blocked-slot rule, its rock must not keep the escape
+            # going round and away; within it, all the way (a hull by the slot must be
+            # gone round, not stopped at again and again)
+            d, zone = float(np.hypot(*goal)), GOAL_ZONE * sc.vehicle.length_m
+            look = min((d - zone if d > zone else d) + tip, sc.camera.range_m)
             if not corridor_blocked(pts, gh, look, half):
                 ctx.log.append(f"{what}: way to the goal clear after {travelled:.1f} m")
                 return True
