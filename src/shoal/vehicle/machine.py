@@ -121,19 +121,18 @@ class Vehicle(Coordination):
     # ================================================================ entry point
     def handle(self, event: Event, now: float) -> list:
         self._out = []
-        if type(event) is RxBatch:  # each reception at its own time, then ``now``
-            if self.started:
-                on_rx = self._on_rx
-                for rx in event.rxs:
-                    t = float(rx.t)
-                    if t > self.now:
-                        self.now = t
-                    on_rx(rx)
-            event = None
-        self.now = max(self.now, float(now))
-        if event is None:
-            pass
-        elif isinstance(event, Start):
+        if type(event) is RxBatch:
+            self._on_batch(event.rxs)  # each reception at its own time, then ``now``
+            self.now = max(self.now, float(now))
+        else:
+            self.now = max(self.now, float(now))
+            self._dispatch(event)
+        self._flush()
+        out, self._out = self._out, []
+        return out
+
+    def _dispatch(self, event: Event) -> None:
+        if isinstance(event, Start):
             if not self.started:
                 self._start()
         elif isinstance(event, SenseEvent):
@@ -144,9 +143,16 @@ class Vehicle(Coordination):
             self._on_rx(event.rx)
         elif isinstance(event, TimerEvent):
             self._on_timer(event.name)
-        self._flush()
-        out, self._out = self._out, []
-        return out
+
+    def _on_batch(self, rxs) -> None:
+        """An :class:`RxBatch`: the same as its RxEvents one by one at their own ``Rx.t``."""
+        if not self.started:
+            return
+        for rx in rxs:
+            t = float(rx.t)
+            if t > self.now:
+                self.now = t
+            self._on_rx(rx)
 
     # ================================================================ plumbing
     def _cmd(self, action) -> int:

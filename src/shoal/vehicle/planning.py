@@ -127,10 +127,9 @@ def make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epoc
         key = (tuple(sorted((int(v), tuple(tuple(e) for e in tables[v])) for v in roster)),
                tuple(epoch), int(digest), sc.pattern, sc.strategy.assignment,
                hull_clearance(sc), algo)
-        hash(key)
+        hit = _plans.get(key)  # (hashes the key: a TypeError if unhashable)
     except (TypeError, KeyError):  # unhashable or incomplete input: no memo
         return _make_plan(tables, roster, epoch, digest, sc, algo)
-    hit = _plans.get(key)
     if hit is None:
         hit = _plans[key] = _make_plan(tables, roster, epoch, digest, sc, algo)
         if len(_plans) > PLAN_CACHE:
