@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import base64
 import json
+from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -66,6 +67,8 @@ class Recorder:
         self.sim_ns = 0
         self.count = 0
         self.raw_count = 0
+        #: messages recorded per wire type name (the launcher's end-of-run barrier)
+        self.by_type: Counter[str] = Counter()
         self.closed = False
 
     def _channel(self, topic: str, t: type | None) -> int:
@@ -87,6 +90,7 @@ class Recorder:
         self._w.add_message(self._channel(key, type(msg)), log_time=log,
                             data=_json.encode(msg), publish_time=wall_ns, sequence=self.count)
         self.count += 1
+        self.by_type[type(msg).__name__] += 1
 
     def write_raw(self, key: str, data: bytes, reason: str, wall_ns: int) -> None:
         """Record a sample that did not decode (``reason`` from :class:`wire.WireError`)."""

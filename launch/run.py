@@ -214,6 +214,8 @@ class Launch:
         self.holds: list = []
         #: sim time the formation was first seen complete after the last fault healed
         self.t_complete: float | None = None
+        #: the end-of-record barrier's outcome (:meth:`_drain_world_tail`)
+        self.tail: dict | None = None
 
     # ------------------------------------------------------------- zenoh plumbing
     def open_session(self, creds) -> None:
@@ -393,12 +395,17 @@ class Launch:
             if n == 0:
                 time.sleep(0.005)
 
+    def world_report(self) -> dict | None:
+        """DIR/world.json as the world wrote it on exit (None while it has written none)."""
+        try:
+            rep = json.loads((self.out / "world.json").read_text())
+        except (OSError, ValueError):
+            return None
+        return rep if isinstance(rep, dict) else None
+
     def world_stop_reason(self) -> str:
         """The world's own stop reason from DIR/world.json ("" if it wrote none)."""
-        try:
-            return str(json.loads((self.out / "world.json").read_text()).get("stop_reason", ""))
-        except (OSError, ValueError, AttributeError):
-            return ""
+        return str((self.world_report() or {}).get("stop_reason", ""))
 
     def progress_line(self, wall: float) -> str:
         from .summary import live_errors
@@ -424,6 +431,7 @@ class Launch:
         self._drain_for(0.3)
         self.sup.stop([c for c in self.sup.children if c.name == "world"], timeout=15.0)
         self._drain_for(0.3)
+        self._drain_world_tail()
         self.close_session()
         self.sup.shutdown(timeout=5.0)
 
@@ -442,6 +450,26 @@ class Launch:
                 time.sleep(0.01)
             else:
                 end = max(end, now + 0.05)
+
+    def _drain_world_tail(self, timeout: float = 10.0) -> None:
+        """Drain until every Rx the world says it published is recorded (at most
+        ``timeout`` s): the world's report (world.json, written as it exits) counts them
+        (``packets_delivered + duplicates``), so the record's end does not depend on how
+        fast a loaded router forwards the world's last samples.  Sets :attr:`tail`."""
+        if self.session is None or self.recorder is None:
+            return
+        traffic = (self.world_report() or {}).get("traffic") or {}
+        want = int(traffic.get("packets_delivered", 0)) + int(traffic.get("duplicates", 0))
+        t0 = time.monotonic()
+        while self.recorder.by_type["Rx"] < want and time.monotonic() - t0 < timeout:
+            if self.drain() == 0:
+                time.sleep(0.01)
+        got = self.recorder.by_type["Rx"]
+        self.tail = {"rx_published": want, "rx_recorded": got,
+                     "waited_s": round(time.monotonic() - t0, 3)}
+        if got < want:
+            self.progress.message(f"warning: the record misses {want - got} of the {want} Rx "
+                                  f"the world published (waited {timeout:g} s)")
 
     def close_session(self) -> None:
         if self.session is not None:
@@ -493,7 +521,7 @@ def finish(launch: Launch, wall0: float, converged: bool) -> dict | None:
                           end_reason=launch.end_reason, run=launch.run,
                           failure=launch.failure, cpu_s=cpu_seconds(),
                           recorder={"messages": launch.recorder.count,
-                                    "raw": launch.recorder.raw_count}
+                                    "raw": launch.recorder.raw_count, "tail": launch.tail}
                           if launch.recorder else None)
     from . import safety
 

@@ -68,7 +68,11 @@ def assert_safe_and_accounted(s: dict) -> None:
     assert saf["slot_violations"] == [], saf["slot_violations"]
     assert saf["epochs_planned"] >= 1
     acc = s["accounting"]
-    assert acc["unaccounted"] == 0 and acc["lost"] == 0, acc
+    why = (f"lost={acc['lost']} unaccounted={acc['unaccounted']} rx_unique={acc['rx_unique']} "
+           f"delivered={acc['packets_delivered']} copies={acc['rx_copies']}/"
+           f"{acc['duplicates']} gap={acc.get('record_gap_s')} "
+           f"tail={(s.get('recorder') or {}).get('tail')}")
+    assert acc["unaccounted"] == 0 and acc["lost"] == 0, why
     assert acc["unexpected"] == 0 and acc["vehicle_excess"] == {}, acc
     assert acc["packets_sent"] == acc["packets_delivered"] + sum(acc["packets_dropped"].values())
     assert acc["rx_unique"] == acc["packets_delivered"] and acc["rx_copies"] == acc["duplicates"]

@@ -1,0 +1,65 @@
+"""The launcher's end-of-record barrier: after the world exits, it drains until every Rx
+the world's report says it published is in the record (launch/run.py
+``Launch._drain_world_tail``), and says so when they never come."""
+
+import json
+
+from shoal.launch.recorder import Recorder
+from shoal.launch.run import Launch
+
+from shoal import wire
+
+
+class Progress:
+    def __init__(self):
+        self.messages = []
+
+    def message(self, text):
+        self.messages.append(text)
+
+
+def launch_with(tmp_path, traffic, arrivals):
+    """A Launch whose bus delivers one more Rx on each drain() from ``arrivals`` on."""
+    (tmp_path / "world.json").write_text(json.dumps({"traffic": traffic}))
+    la = Launch.__new__(Launch)
+    la.out, la.session, la.progress, la.tail = tmp_path, object(), Progress(), None
+    la.recorder = Recorder(tmp_path / "run.mcap")
+    calls = iter(range(10**9))
+
+    def drain():
+        if next(calls) < arrivals:
+            return 0  # a router that forwards nothing for a while
+        rx = wire.Rx(dst=1, src=2, pid=la.recorder.by_type["Rx"], t_sent=0.0, t=1.0,
+                     payload=b"x")
+        la.recorder.write("shoal/r/agent/1/rx", rx, 0)
+        return 1
+
+    la.drain = drain
+    return la
+
+
+def test_the_barrier_waits_for_every_rx_the_world_published(tmp_path):
+    la = launch_with(tmp_path, {"packets_delivered": 5, "duplicates": 2}, arrivals=20)
+    la._drain_world_tail(timeout=5.0)
+    assert la.recorder.by_type["Rx"] == 7  # no more than it needed
+    assert la.tail["rx_published"] == la.tail["rx_recorded"] == 7
+    assert la.progress.messages == []
+    la.recorder.close()
+
+
+def test_missing_rx_end_the_wait_with_a_warning(tmp_path):
+    la = launch_with(tmp_path, {"packets_delivered": 3, "duplicates": 0}, arrivals=10**9)
+    la._drain_world_tail(timeout=0.2)
+    assert la.tail["rx_recorded"] == 0 and la.tail["rx_published"] == 3
+    assert 0.2 <= la.tail["waited_s"] < 2.0
+    assert "misses 3 of the 3 Rx" in la.progress.messages[0]
+    la.recorder.close()
+
+
+def test_no_world_report_means_no_wait(tmp_path):
+    la = launch_with(tmp_path, {}, arrivals=0)
+    (tmp_path / "world.json").unlink()
+    la._drain_world_tail(timeout=5.0)
+    assert la.tail == {"rx_published": 0, "rx_recorded": 0, "waited_s": la.tail["waited_s"]}
+    assert la.tail["waited_s"] < 0.5
+    la.recorder.close()
