@@ -405,7 +405,8 @@ def execute(args, s: sc.Scenario, out: Path, run: str) -> int:
             wall_s=time.monotonic() - wall0, run_wall_s=r.wall_run, converged=converged,
             end_reason=r.end_reason, run=run, failure=r.failure,
             cpu_s={"launcher": time.process_time() - cpu0, "children": 0.0},
-            recorder={"messages": r.recorder.count, "raw": r.recorder.raw_count}
+            recorder={"messages": r.recorder.count, "raw": r.recorder.raw_count,
+                      "tail": r.recorder.tail(world_report)}  # recorded as delivered
             if r.recorder else None,
             reaction_lag_ms=r.lag_stats(), mode="inproc")
         from . import safety  # the same checks of the recording as a multi-process run

@@ -111,6 +111,14 @@ class Recorder:
         self.write(key, msg, wall_ns)
         return msg
 
+    def tail(self, world_report: dict | None, waited_s: float = 0.0) -> dict:
+        """The end-of-record check: the Rx the world's report says it published
+        (``packets_delivered + duplicates``) against the Rx recorded."""
+        traffic = (world_report or {}).get("traffic") or {}
+        want = int(traffic.get("packets_delivered", 0)) + int(traffic.get("duplicates", 0))
+        return {"rx_published": want, "rx_recorded": self.by_type["Rx"],
+                "waited_s": round(float(waited_s), 3)}
+
     def close(self) -> None:
         if not self.closed:
             self.closed = True

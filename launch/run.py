@@ -458,15 +458,13 @@ class Launch:
         fast a loaded router forwards the world's last samples.  Sets :attr:`tail`."""
         if self.session is None or self.recorder is None:
             return
-        traffic = (self.world_report() or {}).get("traffic") or {}
-        want = int(traffic.get("packets_delivered", 0)) + int(traffic.get("duplicates", 0))
-        t0 = time.monotonic()
+        report, t0 = self.world_report(), time.monotonic()
+        want = self.recorder.tail(report)["rx_published"]
         while self.recorder.by_type["Rx"] < want and time.monotonic() - t0 < timeout:
             if self.drain() == 0:
                 time.sleep(0.01)
-        got = self.recorder.by_type["Rx"]
-        self.tail = {"rx_published": want, "rx_recorded": got,
-                     "waited_s": round(time.monotonic() - t0, 3)}
+        self.tail = self.recorder.tail(report, time.monotonic() - t0)
+        got = self.tail["rx_recorded"]
         if got < want:
             self.progress.message(f"warning: the record misses {want - got} of the {want} Rx "
                                   f"the world published (waited {timeout:g} s)")
