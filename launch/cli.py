@@ -59,7 +59,11 @@ def main(argv: list[str] | None = None) -> int:
     mod = getattr(args, "_module", None)
     if mod is None:
         parser.error(f"'{args.command}' is not available in this build")
-    return int(mod.main(args) or 0)
+    try:
+        return int(mod.main(args) or 0)
+    finally:
+        if entry:
+            signals.ignore_late_signals()
 
 
 if __name__ == "__main__":

@@ -47,6 +47,19 @@ def exit_on_term() -> None:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
 
 
+def ignore_late_signals() -> None:
+    """The process is exiting: SIGTERM and SIGINT are ignored from here on.
+
+    CPython restores ``SIG_DFL`` for every signal with a Python handler while it finalizes,
+    *before* it tears down modules and the threads of extension libraries (zenoh's take
+    a while).  A supervisor's SIGTERM that lands then kills a process that had already
+    finished cleanly (seen: the world, stopped by ``Ctl(stop)``, reported "killed by
+    SIGTERM" after writing world.json).  ``SIG_IGN`` survives finalization; a process that
+    hangs there is still ended by the supervisor's SIGKILL."""
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, signal.SIG_IGN)
+
+
 def stacks_on_usr1() -> None:
     """SIGUSR1 writes every thread's Python stack to stderr (the supervisor asks for it
     before it SIGKILLs a child that did not stop: the log then says where it hung)."""

@@ -54,3 +54,37 @@ def test_stop_flag_and_interrupt_semantics():
         signal.raise_signal(signal.SIGTERM)
         assert why() == "SIGTERM"
     assert signal.getsignal(signal.SIGTERM) is old
+
+
+LATE = """
+import signal, sys, time
+from shoal.launch import cli, signals
+class Slow:  # module teardown that takes a while, as zenoh's does
+    def __del__(self):
+        print("teardown", flush=True)
+        time.sleep(1.0)
+keep = Slow()
+if sys.argv[1] == "cli":
+    sys.argv = ["shoal", "plan", sys.argv[2]]
+    sys.exit(cli.main())
+signals.stop_on_signals()  # a Python handler only: CPython resets it to SIG_DFL on exit
+"""
+
+
+@pytest.mark.parametrize("how, rc", [("handler", -signal.SIGTERM), ("cli", 0)])
+def test_a_sigterm_while_the_interpreter_finalizes_does_not_kill_a_shoal_command(
+        tmp_path, how, rc):
+    """``shoal`` ignores SIGTERM once its command returned (signals.ignore_late_signals):
+    the supervisor's SIGTERM to a process already exiting must not turn exit 0 into
+    "killed by SIGTERM".  The ``handler`` case shows the hazard is real."""
+    pos = tmp_path / "pos.json"
+    pos.write_text('[{"id": 1, "x": 0.0, "y": 0.0}, {"id": 2, "x": 3.0, "y": 1.0}]')
+    p = subprocess.Popen([sys.executable, "-c", LATE, how, str(pos)],
+                         stdout=subprocess.PIPE, text=True)
+    for line in p.stdout:
+        if line.startswith("teardown"):
+            time.sleep(0.2)
+            p.send_signal(signal.SIGTERM)
+            break
+    p.stdout.read()
+    assert p.wait(timeout=30) == rc
