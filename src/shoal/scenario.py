@@ -111,6 +111,9 @@ class Strategy(_S):
     #: a loop's scan: "stop" = turn, stop, frame at each heading (Alg. 2); "sweep" = frames
     #: while turning through them (docs/performance.md)
     scan_motion: Literal["stop", "sweep"] = "sweep"
+    #: "share": the tables carry the rock points each scan saw and the plan keeps every
+    #: slot off them (shoal.vehicle.rocks, docs/vehicle.md); "none": sightings only (paper)
+    rocks: Literal["share", "none"] = "share"
 
 
 class Run(_S):

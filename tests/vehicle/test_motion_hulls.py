@@ -18,6 +18,7 @@ from shoal.vehicle.planning import EpochPlan
 from shoal.vehicle.scan import ScanResult, frame_points
 
 sys.path.insert(0, str(Path(__file__).parent))
+import fig7  # noqa: E402
 from harness import Harness, Statue  # noqa: E402
 from standins import algorithms  # noqa: E402
 
@@ -175,27 +176,12 @@ def test_a_member_parked_at_its_slot_is_gone_round_at_once():
     assert dist_to_slot(h, plan) < 2 * scenario.eps_tr(sc), v.ctx.log
 
 
-def fig7_summary(seed, tmp_path):
-    """The paper's Fig. 7 protocol for one seed (paper-matlab-10, four random rocks), as
-    ``shoal sweep --obstacles 4`` builds it, run in-process: its summary.json."""
-    import json
-    from argparse import Namespace
-
-    from shoal.launch import inproc, scaling, scenarios
-
-    s, _ = scenarios.load("paper-matlab-10", [], seed)
-    s = scaling.random_obstacles(s, 4)
-    code = inproc.execute(Namespace(progress="never", no_record=True), s, tmp_path, "fig7")
-    assert code == 0
-    return json.loads((tmp_path / "summary.json").read_text())
-
-
 @pytest.mark.parametrize("seed", [37, 87])
 def test_no_vehicle_ends_far_from_a_slot_by_a_rock(seed, tmp_path):
     """Fig. 7 seeds whose slot lies by a rock with parked hulls round it: the vehicle used
     to detour away from it (the rock by the slot kept "the way to the goal" blocked) and
     then stop 5.7-5.8 m off as "slot blocked" because a parked member cut its moves.  Now
     it ends by the rock (the measured tail of docs/results.md)."""
-    s = fig7_summary(seed, tmp_path)
+    s = fig7.summary(seed, tmp_path)
     off = {v["id"]: v["slot_error_m"] for v in s["vehicles"]}
     assert max(off.values()) < 1.5, off

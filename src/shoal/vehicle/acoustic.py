@@ -327,7 +327,7 @@ def _dec_tab(body: bytes) -> TabFragment:
     if len(rest) % _ENTRY.size or not 0 <= idx < nfrag or origin == 0:
         raise ValueError("bad table fragment")
     ents = tuple((j, x / CM, y / CM) for j, x, y in _ENTRY.iter_unpack(rest))
-    if len(ents) > count or any(j == 0 for j, _, _ in ents):
+    if len(ents) > count:  # id 0 is a rock point (shoal.vehicle.rocks)
         raise ValueError("bad table entries")
     return TabFragment((en, ec), origin, ver, idx, nfrag, count, ents)
 

@@ -28,6 +28,7 @@ from shoal.ids import vehicle_ids
 from shoal.scenario import Scenario
 
 from . import acoustic as ac
+from . import rocks
 from .coordination import OPEN_DELAY, Coordination
 from .driver import Driver
 from .events import (
@@ -266,7 +267,8 @@ class Vehicle(Coordination):
         self.last_scan = res
         self.counters["frames_ok"] += res.frames_ok
         self.counters["headings_missed"] += res.headings_missed
-        own = self.sharing.set_own(res.entries())
+        rock = rocks.entries(res.obstacles) if self.sc.strategy.rocks == "share" else []
+        own = self.sharing.set_own(res.entries() + rock)
         self._set_phase("share")
         self._timer("hb", min(self._timers.get("hb", 1e18), self.now + SHARE_HB_S))
         self._send_table(self.vid, own)

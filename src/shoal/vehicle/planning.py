@@ -34,6 +34,7 @@ from shoal.clearing import clear_offset
 from shoal.scenario import Scenario
 from shoal.tolc import to_pattern_frame
 
+from . import rocks
 from .acoustic import Entry, Epoch
 
 #: a slot's distance to a hull without a slot, beyond the hull-to-hull contact distance and
@@ -80,7 +81,8 @@ class EpochPlan:
     axis_deg: float
     legs: Mapping[int, tuple[float, float]]  # vid -> (d, eta_deg)
     hulls: Mapping[int, tuple[float, float]] = field(default_factory=dict)  # no slot, seen
-    offset: tuple[float, float] = (0.0, 0.0)  # pattern frame: the move off those hulls
+    rocks: tuple[tuple[float, float], ...] = ()  # rock points in the tables, common frame
+    offset: tuple[float, float] = (0.0, 0.0)  # pattern frame: the move off hulls and rocks
 
     def expected(self, me: int) -> dict[int, tuple[float, float]]:
         """``d*_ij = slot_j - slot_i`` for every other member, keyed by ord_j."""
@@ -141,7 +143,8 @@ def make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epoc
 def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epoch: Epoch,
                digest: int, sc: Scenario, algo: Algorithms) -> EpochPlan:
     roster = sorted(int(v) for v in roster)
-    tabs = {v: [(int(j), float(x), float(y)) for j, x, y in tables[v]] for v in roster}
+    parts = {v: rocks.split(tables[v]) for v in roster}
+    tabs = {v: seen for v, (seen, _) in parts.items()}
     sol = _component(algo, tabs, roster)
     members = tuple(v for v in roster if v in sol.positions)
     unplaced = tuple(v for v in roster if v not in sol.positions)
@@ -150,7 +153,9 @@ def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epo
     p = algo.plan(list(members), pts, pat, sc.strategy.assignment)
     hulls = {int(v): tuple(float(c) for c in xy) for v, xy in sorted(sol.positions.items())
              if int(v) not in members}
-    off = _offset(p, hulls, hull_clearance(sc))
+    rock = rocks.common_points({v: parts[v][1] for v in members}, sol.positions)
+    off = _offset(p, np.vstack([np.array(list(hulls.values()), dtype=float).reshape(-1, 2),
+                                rock]), hull_clearance(sc))
     if off is not None:
         p = algo.plan(list(members), pts, pat, sc.strategy.assignment, offset=off)
     slot = {v: tuple(float(c) for c in p.slot_of(v)) for v in members}
@@ -160,16 +165,17 @@ def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epo
         ord_of={v: int(p.ord_of[v]) for v in members}, slot=slot,
         parent={v: p.parent_id(v) for v in members}, axis_deg=float(p.axis_deg),
         legs={v: (float(p.legs[v][0]), float(p.legs[v][1])) for v in members},
-        hulls=hulls, offset=off or (0.0, 0.0))
+        hulls=hulls, rocks=tuple((float(x), float(y)) for x, y in rock),
+        offset=off or (0.0, 0.0))
 
 
-def _offset(p, hulls: Mapping[int, tuple[float, float]], clearance: float
-            ) -> tuple[float, float] | None:
-    """The pattern-frame move of plan ``p`` off ``hulls`` (module doc); None if none."""
-    if not hulls:
+def _offset(p, points: np.ndarray, clearance: float) -> tuple[float, float] | None:
+    """The pattern-frame move of plan ``p`` off ``points`` (hulls without a slot, rock
+    points; module doc); None if none."""
+    if not len(points):
         return None
     axis = np.radians(p.axis_deg)
     s = to_pattern_frame(np.asarray(p.slots, dtype=float), p.origin, axis)
-    h = to_pattern_frame(np.array(list(hulls.values()), dtype=float), p.origin, axis)
+    h = to_pattern_frame(np.asarray(points, dtype=float), p.origin, axis)
     t = clear_offset(s - s.mean(axis=0), h - s.mean(axis=0), clearance)
     return (float(t[0]), float(t[1])) if np.any(t != 0.0) else None

@@ -1,0 +1,66 @@
+"""Rock points in the neighbour tables, so the plan can keep slots off rocks (a deviation).
+
+The paper's tables (Alg. 1 line 4) carry neighbour sightings only, so TOLC (eq. 5) places
+the pattern on the members alone and a slot can land on or beside a rock: the vehicle is
+hampered short of it and its ADWCC loops are pushed off by the obstacle term, which is the
+whole tail of Fig. 7's errors (docs/results.md).  Rule (``strategy.rocks = "share"``):
+
+* after its scan, a vehicle adds up to :data:`MAX_ENTRIES` of the obstacle points its
+  camera saw to its table, as entries with the reserved id :data:`ROCK` (0, never a
+  vehicle): one point per :data:`CELL_M` grid cell of its compass-aligned frame, the point
+  nearest itself in each cell, the cells nearest itself first (its best-measured ones);
+* the frame solve ignores them (:func:`split`); the plan moves each member's points into
+  the common frame by the member's solved position (:func:`common_points`) and keeps every
+  slot :func:`shoal.vehicle.planning.hull_clearance` away from them, as from a hull that
+  holds no slot (:func:`shoal.clearing.clear_offset`, the smallest translation).
+
+Every member plans from the same agreed tables, so every member gets the same points and
+the same plan.  Without rocks in sight nothing changes: no entry, the paper's plan.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+#: the table id of a rock point (vehicle ids start at 1)
+ROCK = 0
+#: grid of the points a vehicle shares (m): about a hull length
+CELL_M = 0.5
+#: rock points per table at most (one fragment of a 64-byte packet)
+MAX_ENTRIES = 8
+
+
+def entries(obstacles, cell: float = CELL_M, limit: int = MAX_ENTRIES
+            ) -> list[tuple[int, float, float]]:
+    """Table entries ``(ROCK, x, y)`` for the obstacle points ``(M, 2)`` a scan saw, relative
+    to the vehicle (module doc).  Deterministic and independent of the points' order."""
+    p = np.asarray(obstacles, dtype=float).reshape(-1, 2)
+    p = p[np.isfinite(p).all(axis=1)]
+    if not len(p) or limit < 1:
+        return []
+    d = np.hypot(p[:, 0], p[:, 1])
+    cells = np.floor(p / cell).astype(np.int64)
+    order = np.lexsort((p[:, 1], p[:, 0], d))  # nearest first; exact ties by x, y
+    _, first = np.unique(cells[order], axis=0, return_index=True)
+    keep = order[np.sort(first)][:limit]  # the nearest point of each cell, nearest cells first
+    return [(ROCK, float(x), float(y)) for x, y in p[keep]]
+
+
+def split(table: Sequence[tuple[int, float, float]]
+          ) -> tuple[list[tuple[int, float, float]], list[tuple[float, float]]]:
+    """(neighbour sightings, rock points) of one table."""
+    seen = [(int(j), float(x), float(y)) for j, x, y in table if int(j) != ROCK]
+    rocks = [(float(x), float(y)) for j, x, y in table if int(j) == ROCK]
+    return seen, rocks
+
+
+def common_points(rocks: Mapping[int, Sequence[tuple[float, float]]],
+                  positions: Mapping[int, Sequence[float]]) -> np.ndarray:
+    """Every member's rock points in the common frame ``(M, 2)``: its solved position plus
+    the point (tables are compass-aligned), members in id order; points of a vehicle the
+    frame did not place are left out."""
+    out = [np.asarray(positions[v], dtype=float) + np.asarray(pts, dtype=float).reshape(-1, 2)
+           for v, pts in sorted(rocks.items()) if pts and v in positions]
+    return np.vstack(out) if out else np.zeros((0, 2))
