@@ -145,3 +145,18 @@ def test_a_fig7_run_whose_slot_lay_on_a_rock_now_plans_clear_of_it(seed, tmp_pat
     assert m["max_rel_distance_error"] < 0.25 and m["max_rel_angle_error"] < 0.40, m
     paper = fig7.summary(seed, tmp_path / "none", ["strategy.rocks=none"])
     assert gap(paper) < 0.5, gap(paper)
+
+
+def test_rocks_inside_the_pattern_leave_the_papers_plan():
+    """Rocks no move up to ``max_shift`` clears (a field of them under the whole pattern):
+    the plan does not send the formation away, it is the plan without rocks."""
+    _, pos = scene(5)
+    roster, sc = sorted(pos), sc_()
+    free = make_plan(tables_of(pos), roster, (1, 1), 9, sc, ALGO)
+    fs = np.array([free.slot[v] for v in free.members]) + pos[min(roster)]
+    lo, hi = fs.min(axis=0) - 1.0, fs.max(axis=0) + 1.0
+    field = [(x, y) for x in np.arange(lo[0], hi[0], 1.0) for y in np.arange(lo[1], hi[1], 1.0)]
+    assert np.hypot(*clear_offset(fs, np.array(field), hull_clearance(sc))) > \
+        rocks.max_shift(sc.pattern.d_e)
+    plan = make_plan(tables_of(pos, field, seen_by=roster), roster, (1, 1), 9, sc, ALGO)
+    assert plan.rocks == () and plan.offset == (0.0, 0.0) and plan.slot == free.slot

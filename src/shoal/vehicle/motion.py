@@ -45,8 +45,8 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   obstacle term) instead, and by eq. 6 nearer the slot, where noise dominates the estimate.
   The consensus baseline keeps its own step (uniform weights, ``k / (k + 1)`` of the mean
   error: already nearly undamped).
-* **Blocked slot** (a deviation).  A slot the plan put on or next to a rock (TOLC cannot
-  know the rocks) is unreachable: the obstacle term of eq. 6 balances the pull, the
+* **Blocked slot** (a deviation).  A slot the plan put on or next to a rock (TOLC knows
+  only the rocks some scan saw, :mod:`.rocks`) is unreachable: the obstacle term of eq. 6 balances the pull, the
   undamped error never falls below ``eps_tr`` and the paper's loop would escape and come
   back forever.  When the estimated slot lies within ``2 r`` of an obstacle point the loop
   moves (undamped) to :func:`.estimate.free_goal`, the free spot nearest the slot on the way

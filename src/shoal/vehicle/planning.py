@@ -18,6 +18,12 @@ every member computes the same offset from the same tables whatever their order,
 rigid motion of the scene moves the plan with it), and assigns the slots where they are
 then.  With no such hull within the clearance of a slot the plan is the paper's.
 
+Rocks (a deviation, :mod:`shoal.vehicle.rocks`): the tables also carry the rock points each
+scan saw (id 0); the frame solve leaves them out, the plan moves them into the common frame
+and keeps the slots ``hull_clearance`` off them in the same translation - unless that
+translation is longer than :func:`shoal.vehicle.rocks.max_shift`; then it clears the dead
+hulls alone and leaves the rocks to the loops (``EpochPlan.rocks`` is then empty).
+
 The algorithms are passed in as an :class:`Algorithms` bundle so the machine does not fix
 which implementation it runs; :func:`default_algorithms` binds the project's modules.
 """
@@ -154,8 +160,11 @@ def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epo
     hulls = {int(v): tuple(float(c) for c in xy) for v, xy in sorted(sol.positions.items())
              if int(v) not in members}
     rock = rocks.common_points({v: parts[v][1] for v in members}, sol.positions)
-    off = _offset(p, np.vstack([np.array(list(hulls.values()), dtype=float).reshape(-1, 2),
-                                rock]), hull_clearance(sc))
+    dead = np.array(list(hulls.values()), dtype=float).reshape(-1, 2)
+    off = _offset(p, np.vstack([dead, rock]), hull_clearance(sc))
+    if off is not None and len(rock) and np.hypot(*off) > rocks.max_shift(sc.pattern.d_e):
+        rock = np.zeros((0, 2))  # too far a move for rocks: off the dead hulls alone
+        off = _offset(p, dead, hull_clearance(sc))
     if off is not None:
         p = algo.plan(list(members), pts, pat, sc.strategy.assignment, offset=off)
     slot = {v: tuple(float(c) for c in p.slot_of(v)) for v in members}

@@ -12,7 +12,13 @@ whole tail of Fig. 7's errors (docs/results.md).  Rule (``strategy.rocks = "shar
 * the frame solve ignores them (:func:`split`); the plan moves each member's points into
   the common frame by the member's solved position (:func:`common_points`) and keeps every
   slot :func:`shoal.vehicle.planning.hull_clearance` away from them, as from a hull that
-  holds no slot (:func:`shoal.clearing.clear_offset`, the smallest translation).
+  holds no slot (:func:`shoal.clearing.clear_offset`, the smallest translation);
+* unless that translation is longer than :func:`max_shift` (two pattern spacings ``d_e``):
+  then the rocks lie *inside* the pattern, no small move clears them, and moving the whole
+  formation off them costs more than they do (measured: paper-matlab-10 rescaled to 21
+  vehicles, whose 8 point rocks sit on a 6.5 m ring inside the 6-layer pyramid, needed
+  8.7-10.1 m and took t_cvg 102 -> 265 s); the plan then clears the dead hulls alone and the
+  rocks are left to the loops' blocked-slot rule, as in the paper.
 
 Every member plans from the same agreed tables, so every member gets the same points and
 the same plan.  Without rocks in sight nothing changes: no entry, the paper's plan.
@@ -30,6 +36,15 @@ ROCK = 0
 CELL_M = 0.5
 #: rock points per table at most (one fragment of a 64-byte packet)
 MAX_ENTRIES = 8
+
+
+#: the longest move off rocks, in pattern spacings d_e (module doc)
+MAX_SHIFT_DE = 2.0
+
+
+def max_shift(d_e: float) -> float:
+    """The longest translation of the pattern the plan makes to clear rocks (m)."""
+    return MAX_SHIFT_DE * float(d_e)
 
 
 def entries(obstacles, cell: float = CELL_M, limit: int = MAX_ENTRIES
