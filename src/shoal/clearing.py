@@ -63,10 +63,16 @@ def _intersections(c: np.ndarray, r: float) -> np.ndarray:
     return np.vstack([mid + h[:, None] * perp, mid - h[:, None] * perp])
 
 
-def clear_offset(slots, hulls, clearance: float) -> np.ndarray:
+def clear_offset(slots, hulls, clearance: float, max_norm: float | None = None
+                 ) -> np.ndarray:
     """The smallest translation of ``slots`` (k, 2) that keeps each of them ``clearance``
     from every point of ``hulls`` (m, 2) (module doc); ``(0, 0)`` when they already are (or
-    there are no hulls).  Pass both in the pattern frame for rotation invariance."""
+    there are no hulls).  Pass both in the pattern frame for rotation invariance.
+
+    ``max_norm``: only moves up to that long are of interest.  Disks farther than
+    ``clearance + max_norm`` from the origin hold no such move and are left out, which is
+    exact: an answer of at most ``max_norm`` is the same as over every disk, a longer one
+    means the true answer is longer too.  Keeps many rock points cheap."""
     s = np.asarray(slots, dtype=float).reshape(-1, 2)
     h = np.asarray(hulls, dtype=float).reshape(-1, 2)
     if clearance < 0 or not np.isfinite(clearance):
@@ -76,6 +82,10 @@ def clear_offset(slots, hulls, clearance: float) -> np.ndarray:
     if not (np.isfinite(s).all() and np.isfinite(h).all()):
         raise ValueError("slots and hulls must be finite")
     c = (h[None, :, :] - s[:, None, :]).reshape(-1, 2)
+    if max_norm is not None:
+        c = c[np.hypot(c[:, 0], c[:, 1]) < clearance + float(max_norm)]
+        if not len(c):
+            return np.zeros(2)
     tol = clearance * 1e-9 + SNAP_M
     if nearest_dist(c, np.zeros((1, 2)))[0] >= clearance - tol:
         return np.zeros(2)

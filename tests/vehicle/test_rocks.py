@@ -81,8 +81,7 @@ def test_rock_entries_do_not_move_the_frame_and_no_rock_is_the_papers_plan():
     assert bare.rocks == () and bare.offset == (0.0, 0.0)
     assert all(np.allclose(far.positions[v], bare.positions[v]) for v in roster)
     assert far.slot == bare.slot
-    # seen by 2: its position in the frame anchored at 1, plus what it measured
-    assert np.allclose(far.rocks, [np.array([60.0, 60.0]) - pos[1]], atol=0.02)
+    assert far.rocks == ()  # too far from every slot to matter (rocks.relevant)
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -96,7 +95,8 @@ def test_every_slot_keeps_clear_of_a_rock_by_the_least_move(seed):
     seers = [int(v) for v in rng.choice(roster, 2, replace=False)]
     plan = make_plan(tables_of(pos, rock, seers), roster, (1, 1), 9, sc, ALGO)
     r = np.array(plan.rocks)
-    assert len(r) == 2 and np.allclose(r, rock[0] - anchor, atol=0.02)
+    # two seers, one point (rocks.relevant: one per cell), where the rock is
+    assert len(r) == 1 and np.allclose(r, rock[0] - anchor, atol=rocks.CELL_M)
     s = np.array([plan.slot[v] for v in plan.members])
     gap = np.hypot(*(s[:, None, :] - r[None]).reshape(-1, 2).T).min()
     c = hull_clearance(sc)
@@ -160,3 +160,21 @@ def test_rocks_inside_the_pattern_leave_the_papers_plan():
         rocks.max_shift(sc.pattern.d_e)
     plan = make_plan(tables_of(pos, field, seen_by=roster), roster, (1, 1), 9, sc, ALGO)
     assert plan.rocks == () and plan.offset == (0.0, 0.0) and plan.slot == free.slot
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_leaving_out_far_rocks_and_far_disks_is_exact(seed):
+    """rocks.relevant and clear_offset(max_norm=...) change no answer of interest: an
+    answer up to the cap equals the answer over every point; a longer one stays longer."""
+    rng = np.random.default_rng(seed)
+    slots = rng.uniform(-5, 5, (10, 2))
+    pts = np.vstack([rng.uniform(-12, 12, (30, 2)), slots[:2] + rng.uniform(-1, 1, (2, 2))])
+    c, cap = 1.6, 2.0 + seed % 4
+    full = clear_offset(slots, pts, c)
+    kept = rocks.relevant(pts, slots, c, cap)
+    assert len(kept) <= len(pts)
+    cut = clear_offset(slots, kept, c, max_norm=cap)
+    if np.hypot(*full) <= cap:
+        assert np.allclose(cut, full, atol=1e-9)
+    else:
+        assert np.hypot(*cut) > cap

@@ -159,10 +159,14 @@ def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epo
     p = algo.plan(list(members), pts, pat, sc.strategy.assignment)
     hulls = {int(v): tuple(float(c) for c in xy) for v, xy in sorted(sol.positions.items())
              if int(v) not in members}
-    rock = rocks.common_points({v: parts[v][1] for v in members}, sol.positions)
+    shift = rocks.max_shift(sc.pattern.d_e)
+    rock = rocks.relevant(rocks.common_points({v: parts[v][1] for v in members},
+                                              sol.positions),
+                          p.slots, hull_clearance(sc), shift)
     dead = np.array(list(hulls.values()), dtype=float).reshape(-1, 2)
-    off = _offset(p, np.vstack([dead, rock]), hull_clearance(sc))
-    if off is not None and len(rock) and np.hypot(*off) > rocks.max_shift(sc.pattern.d_e):
+    off = _offset(p, np.vstack([dead, rock]), hull_clearance(sc),
+                  max_norm=None if len(dead) else shift)
+    if off is not None and len(rock) and np.hypot(*off) > shift:
         rock = np.zeros((0, 2))  # too far a move for rocks: off the dead hulls alone
         off = _offset(p, dead, hull_clearance(sc))
     if off is not None:
@@ -178,13 +182,14 @@ def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epo
         offset=off or (0.0, 0.0))
 
 
-def _offset(p, points: np.ndarray, clearance: float) -> tuple[float, float] | None:
+def _offset(p, points: np.ndarray, clearance: float, max_norm: float | None = None
+            ) -> tuple[float, float] | None:
     """The pattern-frame move of plan ``p`` off ``points`` (hulls without a slot, rock
-    points; module doc); None if none."""
+    points; module doc); None if none.  ``max_norm``: as :func:`clear_offset`'s."""
     if not len(points):
         return None
     axis = np.radians(p.axis_deg)
     s = to_pattern_frame(np.asarray(p.slots, dtype=float), p.origin, axis)
     h = to_pattern_frame(np.asarray(points, dtype=float), p.origin, axis)
-    t = clear_offset(s - s.mean(axis=0), h - s.mean(axis=0), clearance)
+    t = clear_offset(s - s.mean(axis=0), h - s.mean(axis=0), clearance, max_norm)
     return (float(t[0]), float(t[1])) if np.any(t != 0.0) else None

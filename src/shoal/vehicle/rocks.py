@@ -71,6 +71,27 @@ def split(table: Sequence[tuple[int, float, float]]
     return seen, rocks
 
 
+def relevant(points, slots, clearance: float, shift: float, cell: float = CELL_M
+             ) -> np.ndarray:
+    """The rock points that can matter to a move of at most ``shift``: one per ``cell``
+    grid cell (several members see one rock; the lowest ``(x, y)`` of the cell, so the set
+    does not depend on the members' order), and only those within ``clearance + shift`` of
+    some slot.  The cell is the resolution the rocks are shared at anyway; the distance
+    rule is exact: if the least move off these is at most ``shift``, every point left out
+    is still farther than ``clearance`` from every moved slot; if it is longer, the least
+    move off all of them is longer too.  Keeps the clearing problem small (a vehicle
+    process then needs no scipy, shoal.graphs)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    s = np.asarray(slots, dtype=float).reshape(-1, 2)
+    if not len(p) or not len(s):
+        return np.zeros((0, 2))
+    order = np.lexsort((p[:, 1], p[:, 0]))
+    _, first = np.unique(np.floor(p[order] / cell).astype(np.int64), axis=0, return_index=True)
+    p = p[order[np.sort(first)]]
+    near = np.hypot(*(p[:, None, :] - s[None]).transpose(2, 0, 1)).min(axis=1)
+    return p[near <= clearance + shift]
+
+
 def common_points(rocks: Mapping[int, Sequence[tuple[float, float]]],
                   positions: Mapping[int, Sequence[float]]) -> np.ndarray:
     """Every member's rock points in the common frame ``(M, 2)``: its solved position plus
