@@ -395,6 +395,8 @@ def execute(args, s: sc.Scenario, out: Path, run: str) -> int:
             bar.close()
             r.close()
     code = EXIT_OK
+    from .recorder import tail as record_tail
+
     try:
         world_report = r.world_report()
         (out / "world.json").write_text(json.dumps(world_report, indent=1, default=sm._default)
@@ -406,7 +408,7 @@ def execute(args, s: sc.Scenario, out: Path, run: str) -> int:
             end_reason=r.end_reason, run=run, failure=r.failure,
             cpu_s={"launcher": time.process_time() - cpu0, "children": 0.0},
             recorder={"messages": r.recorder.count, "raw": r.recorder.raw_count,
-                      "tail": r.recorder.tail(world_report)}  # recorded as delivered
+                      "tail": record_tail(world_report, r.state.by_kind["Rx"])}
             if r.recorder else None,
             reaction_lag_ms=r.lag_stats(), mode="inproc")
         from . import safety  # the same checks of the recording as a multi-process run

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import base64
 import json
-from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -67,8 +66,6 @@ class Recorder:
         self.sim_ns = 0
         self.count = 0
         self.raw_count = 0
-        #: messages recorded per wire type name (the launcher's end-of-run barrier)
-        self.by_type: Counter[str] = Counter()
         self.closed = False
 
     def _channel(self, topic: str, t: type | None) -> int:
@@ -90,7 +87,6 @@ class Recorder:
         self._w.add_message(self._channel(key, type(msg)), log_time=log,
                             data=_json.encode(msg), publish_time=wall_ns, sequence=self.count)
         self.count += 1
-        self.by_type[type(msg).__name__] += 1
 
     def write_raw(self, key: str, data: bytes, reason: str, wall_ns: int) -> None:
         """Record a sample that did not decode (``reason`` from :class:`wire.WireError`)."""
@@ -111,19 +107,24 @@ class Recorder:
         self.write(key, msg, wall_ns)
         return msg
 
-    def tail(self, world_report: dict | None, waited_s: float = 0.0) -> dict:
-        """The end-of-record check: the Rx the world's report says it published
-        (``packets_delivered + duplicates``) against the Rx recorded."""
-        traffic = (world_report or {}).get("traffic") or {}
-        want = int(traffic.get("packets_delivered", 0)) + int(traffic.get("duplicates", 0))
-        return {"rx_published": want, "rx_recorded": self.by_type["Rx"],
-                "waited_s": round(float(waited_s), 3)}
-
     def close(self) -> None:
         if not self.closed:
             self.closed = True
             self._w.finish()
             self._file.close()
+
+
+def rx_published(world_report: dict | None) -> int:
+    """The Rx the world's report says it published: ``packets_delivered + duplicates``."""
+    traffic = (world_report or {}).get("traffic") or {}
+    return int(traffic.get("packets_delivered", 0)) + int(traffic.get("duplicates", 0))
+
+
+def tail(world_report: dict | None, rx_recorded: int, waited_s: float = 0.0) -> dict:
+    """The end-of-record check (``summary.json`` ``recorder.tail``): the Rx the world
+    published against the Rx recorded (the run state counts them: ``by_kind["Rx"]``)."""
+    return {"rx_published": rx_published(world_report), "rx_recorded": int(rx_recorded),
+            "waited_s": round(float(waited_s), 3)}
 
 
 # ------------------------------------------------------------------------ reading back

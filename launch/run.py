@@ -458,12 +458,14 @@ class Launch:
         fast a loaded router forwards the world's last samples.  Sets :attr:`tail`."""
         if self.session is None or self.recorder is None:
             return
+        from .recorder import rx_published, tail
+
         report, t0 = self.world_report(), time.monotonic()
-        want = self.recorder.tail(report)["rx_published"]
-        while self.recorder.by_type["Rx"] < want and time.monotonic() - t0 < timeout:
+        want, kinds = rx_published(report), self.state.by_kind  # fed every recorded message
+        while kinds["Rx"] < want and time.monotonic() - t0 < timeout:
             if self.drain() == 0:
                 time.sleep(0.01)
-        self.tail = self.recorder.tail(report, time.monotonic() - t0)
+        self.tail = tail(report, kinds["Rx"], time.monotonic() - t0)
         got = self.tail["rx_recorded"]
         if got < want:
             self.progress.message(f"warning: the record misses {want - got} of the {want} Rx "

@@ -3,6 +3,8 @@ the world's report says it published is in the record (launch/run.py
 ``Launch._drain_world_tail``), and says so when they never come."""
 
 import json
+from collections import Counter
+from types import SimpleNamespace
 
 from shoal.launch.recorder import Recorder
 from shoal.launch.run import Launch
@@ -24,14 +26,16 @@ def launch_with(tmp_path, traffic, arrivals):
     la = Launch.__new__(Launch)
     la.out, la.session, la.progress, la.tail = tmp_path, object(), Progress(), None
     la.recorder = Recorder(tmp_path / "run.mcap")
+    la.state = SimpleNamespace(by_kind=Counter())  # the run state counts what is recorded
     calls = iter(range(10**9))
 
     def drain():
         if next(calls) < arrivals:
             return 0  # a router that forwards nothing for a while
-        rx = wire.Rx(dst=1, src=2, pid=la.recorder.by_type["Rx"], t_sent=0.0, t=1.0,
+        rx = wire.Rx(dst=1, src=2, pid=la.state.by_kind["Rx"], t_sent=0.0, t=1.0,
                      payload=b"x")
         la.recorder.write("shoal/r/agent/1/rx", rx, 0)
+        la.state.by_kind["Rx"] += 1
         return 1
 
     la.drain = drain
@@ -41,7 +45,7 @@ def launch_with(tmp_path, traffic, arrivals):
 def test_the_barrier_waits_for_every_rx_the_world_published(tmp_path):
     la = launch_with(tmp_path, {"packets_delivered": 5, "duplicates": 2}, arrivals=20)
     la._drain_world_tail(timeout=5.0)
-    assert la.recorder.by_type["Rx"] == 7  # no more than it needed
+    assert la.state.by_kind["Rx"] == 7  # no more than it needed
     assert la.tail["rx_published"] == la.tail["rx_recorded"] == 7
     assert la.progress.messages == []
     la.recorder.close()

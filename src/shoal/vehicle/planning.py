@@ -159,16 +159,9 @@ def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epo
     p = algo.plan(list(members), pts, pat, sc.strategy.assignment)
     hulls = {int(v): tuple(float(c) for c in xy) for v, xy in sorted(sol.positions.items())
              if int(v) not in members}
-    shift = rocks.max_shift(sc.pattern.d_e)
-    rock = rocks.relevant(rocks.common_points({v: parts[v][1] for v in members},
-                                              sol.positions),
-                          p.slots, hull_clearance(sc), shift)
-    dead = np.array(list(hulls.values()), dtype=float).reshape(-1, 2)
-    off = _offset(p, np.vstack([dead, rock]), hull_clearance(sc),
-                  max_norm=None if len(dead) else shift)
-    if off is not None and len(rock) and np.hypot(*off) > shift:
-        rock = np.zeros((0, 2))  # too far a move for rocks: off the dead hulls alone
-        off = _offset(p, dead, hull_clearance(sc))
+    rock = rocks.common_points({v: parts[v][1] for v in members}, sol.positions)
+    off, rock = _clear(p, np.array(list(hulls.values()), dtype=float).reshape(-1, 2), rock,
+                       hull_clearance(sc), rocks.max_shift(sc.pattern.d_e))
     if off is not None:
         p = algo.plan(list(members), pts, pat, sc.strategy.assignment, offset=off)
     slot = {v: tuple(float(c) for c in p.slot_of(v)) for v in members}
@@ -180,6 +173,18 @@ def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epo
         legs={v: (float(p.legs[v][0]), float(p.legs[v][1])) for v in members},
         hulls=hulls, rocks=tuple((float(x), float(y)) for x, y in rock),
         offset=off or (0.0, 0.0))
+
+
+def _clear(p, dead: np.ndarray, rock: np.ndarray, clearance: float, shift: float):
+    """(pattern-frame move, rock points it clears) of plan ``p``: off the dead hulls and the
+    rocks if that move is at most ``shift`` (exact with ``max_norm``, clearing.py), else off
+    the dead hulls alone (module doc)."""
+    rock = rocks.relevant(rock, p.slots, clearance, shift)
+    if len(rock):
+        off = _offset(p, np.vstack([dead, rock]), clearance, max_norm=shift)
+        if off is None or np.hypot(*off) <= shift:
+            return off, rock
+    return _offset(p, dead, clearance), np.zeros((0, 2))
 
 
 def _offset(p, points: np.ndarray, clearance: float, max_norm: float | None = None

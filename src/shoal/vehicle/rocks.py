@@ -30,6 +30,8 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from shoal.graphs import nearest_dist
+
 #: the table id of a rock point (vehicle ids start at 1)
 ROCK = 0
 #: grid of the points a vehicle shares (m): about a hull length
@@ -56,11 +58,16 @@ def entries(obstacles, cell: float = CELL_M, limit: int = MAX_ENTRIES
     if not len(p) or limit < 1:
         return []
     d = np.hypot(p[:, 0], p[:, 1])
-    cells = np.floor(p / cell).astype(np.int64)
-    order = np.lexsort((p[:, 1], p[:, 0], d))  # nearest first; exact ties by x, y
-    _, first = np.unique(cells[order], axis=0, return_index=True)
-    keep = order[np.sort(first)][:limit]  # the nearest point of each cell, nearest cells first
-    return [(ROCK, float(x), float(y)) for x, y in p[keep]]
+    # the nearest point of each cell, nearest cells first; exact ties by x, y
+    keep = _first_per_cell(p, np.lexsort((p[:, 1], p[:, 0], d)), cell)[:limit]
+    return [(ROCK, float(x), float(y)) for x, y in keep]
+
+
+def _first_per_cell(p: np.ndarray, order: np.ndarray, cell: float) -> np.ndarray:
+    """The first point of each ``cell`` grid cell in ``order``, in that order."""
+    _, first = np.unique(np.floor(p[order] / cell).astype(np.int64), axis=0,
+                         return_index=True)
+    return p[order[np.sort(first)]]
 
 
 def split(table: Sequence[tuple[int, float, float]]
@@ -85,11 +92,8 @@ def relevant(points, slots, clearance: float, shift: float, cell: float = CELL_M
     s = np.asarray(slots, dtype=float).reshape(-1, 2)
     if not len(p) or not len(s):
         return np.zeros((0, 2))
-    order = np.lexsort((p[:, 1], p[:, 0]))
-    _, first = np.unique(np.floor(p[order] / cell).astype(np.int64), axis=0, return_index=True)
-    p = p[order[np.sort(first)]]
-    near = np.hypot(*(p[:, None, :] - s[None]).transpose(2, 0, 1)).min(axis=1)
-    return p[near <= clearance + shift]
+    p = _first_per_cell(p, np.lexsort((p[:, 1], p[:, 0])), cell)
+    return p[nearest_dist(s, p) <= clearance + shift]
 
 
 def common_points(rocks: Mapping[int, Sequence[tuple[float, float]]],
