@@ -6,10 +6,12 @@
   ``agent/<id>/{sense,rx}`` (FIFO channels drained by ``try_recv`` in the loop: no callback
   threads), declares the liveliness token ``alive/agent/<id>``.  Never reads world/truth.
 * Every message is decoded strictly (:func:`shoal.wire.decode`); a bad one (or one
-  addressed to another vehicle) is dropped and counted, never fatal.  ``now`` is the
-  message's sim time; timers fire when the latest sim time passes their deadline.
-* Reaction lag: wall milliseconds from taking a message off the queue to having put all
-  the actions it caused; each Status carries the largest lag since the previous Status.
+  addressed to another vehicle) is dropped and counted, never fatal.  The vehicle is
+  driven one world step at a time by :class:`shoal.vehicle.host.Host`, the same host the
+  in-process runner drives (the world's ``Step`` marks say when a step is complete; the
+  ``Ack`` tells the world what this one caused: docs/sync.md).
+* Reaction lag: wall milliseconds from a Step's arrival to its Ack; each Status carries
+  the largest lag since the previous Status.
 * SIGTERM / SIGINT: publish a last Status, close the session (bounded), exit 0.  The router cannot be
   reached: a clear message on stderr, exit 3.  Bad arguments or scenario: exit 2.
 """
@@ -19,6 +21,7 @@ from __future__ import annotations
 import argparse
 import faulthandler
 import os
+import queue
 import sys
 import threading
 import time
@@ -30,22 +33,12 @@ from shoal import keys, wire, zconf
 from shoal import scenario as sc
 from shoal.rng import stream
 from shoal.scenario_io import load as load_scenario
-from shoal.vehicle.events import (
-    Publish,
-    RxEvent,
-    SendCmd,
-    SenseEvent,
-    SetTimer,
-    Start,
-    TimerEvent,
-    Transmit,
-)
+from shoal.vehicle.host import Host
 from shoal.vehicle.machine import Vehicle
 
 EXIT_USAGE, EXIT_CONNECT = 2, 3
 FIFO_CAPACITY = 10_000
-IDLE_S = 0.002
-MAX_TIMER_ROUNDS = 100
+IDLE_S = 0.05
 CLOSE_TIMEOUT_S = 4.0
 
 
@@ -58,131 +51,129 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 class Agent:
-    """The adapter: Zenoh in, ``Vehicle.handle``, Zenoh out."""
+    """The adapter: Zenoh in, :class:`Host` one world step at a time, Zenoh out.
+
+    Senses, Rx and the world's ``Step`` marks arrive through callbacks that only append
+    them to one queue (the loop blocks on it: no poll interval in the barrier's round
+    trip).  A ``Step(j)`` is handled once as many Senses and Rx have arrived as it counts
+    (they travel on other keys); the host's messages are published, then ``Ack(j)``.
+    """
 
     def __init__(self, zenoh, session, run: str, vid: int, scenario: sc.Scenario,
                  clock=time.perf_counter):
         self.vid, self.run, self.clock = vid, run, clock
-        self.vehicle = Vehicle(vid, scenario, stream(scenario.seed, "vehicle", vid))
-        fifo = zenoh.handlers.FifoChannel
-        block, drop = zenoh.CongestionControl.BLOCK, zenoh.CongestionControl.DROP
+        self.host = Host(vid, scenario, stream(scenario.seed, "vehicle", vid))
+        block = zenoh.CongestionControl.BLOCK
         self.pub = {k: session.declare_publisher(keys.agent(run, vid, k),
-                                                 congestion_control=block if k != "status"
-                                                 else drop)
+                                                 congestion_control=block)
                     for k in keys.AGENT_KINDS_OUT}
-        self.subs = {k: session.declare_subscriber(keys.agent(run, vid, k), fifo(FIFO_CAPACITY))
-                     for k in keys.AGENT_KINDS_IN}
+        self.ack_pub = session.declare_publisher(keys.sync(run, vid, keys.SYNC_KIND_OUT),
+                                                 congestion_control=block)
+        self.queue: queue.SimpleQueue = queue.SimpleQueue()
+        self.subs = [session.declare_subscriber(keys.agent(run, vid, k), self._pusher(k))
+                     for k in keys.AGENT_KINDS_IN]
+        self.subs.append(session.declare_subscriber(
+            keys.sync(run, vid, keys.SYNC_KIND_IN), self._pusher(keys.SYNC_KIND_IN)))
         self.token = session.liveliness().declare_token(keys.alive(run, f"agent/{vid}"))
-        self.timers: dict[str, float] = {}
-        self.now = 0.0
-        self.started = False
-        self.tx_seq = 0
-        self.drops: dict[str, int] = {}
-        self.received = 0
+        self.senses: list = []
+        self.rxs: list = []
+        self.steps: list = []
+        self.n_sense = self.n_rx = 0  # handed to the host so far
         self.lag_max_ms = 0.0  # since the last Status
-        self.lag_peak_ms = 0.0
+        self.now = 0.0
+
+    def _pusher(self, kind: str):
+        put = self.queue.put
+
+        def push(sample) -> None:  # zenoh's thread: no work here, only hand over
+            put((kind, sample.payload.to_bytes(), self.clock()))
+        return push
+
+    @property
+    def vehicle(self):
+        return self.host.vehicle
 
     # ------------------------------------------------------------------ inbound
-    def poll(self) -> int:
-        """Handle every waiting message in sim-time order; returns how many there were.
-
-        Both FIFOs are drained first and their messages merged by sim time (stable: equal
-        times keep sense-before-rx arrival order).  Draining ``sense`` wholly before ``rx``
-        let a stalled process (SIGSTOP, a starved core) run its clock through the queued
-        Senses, fire its heartbeat timer and declare every peer lost while their packets
-        were still queued behind (docs/reliability.md)."""
-        batch: list[tuple[str, object, float]] = []
+    def poll(self, timeout: float = 0.0) -> int:
+        """Take what arrived (waiting up to ``timeout`` s for the first), handle every
+        complete step; returns how many messages there were."""
         n = 0
-        for kind, sub in self.subs.items():
-            for _ in range(FIFO_CAPACITY):  # bounded: a flood cannot starve the timers
-                if (s := sub.try_recv()) is None:
-                    break
-                n += 1
-                t_recv = self.clock()
-                msg = self.decode(kind, s.payload.to_bytes())
-                if msg is not None:
-                    batch.append((kind, msg, t_recv))
-        batch.sort(key=lambda b: float(b[1].t))  # list.sort is stable
-        for kind, msg, t_recv in batch:
-            self.on_decoded(kind, msg, t_recv)
+        try:
+            item = self.queue.get(timeout=timeout) if timeout > 0 else self.queue.get_nowait()
+        except queue.Empty:
+            return 0
+        while item is not None:
+            n += 1
+            self.take(*item)
+            try:
+                item = self.queue.get_nowait() if n < FIFO_CAPACITY else None
+            except queue.Empty:
+                item = None
+        self.handle_steps()
         return n
 
-    def _drop(self, reason: str) -> None:
-        self.drops[reason] = self.drops.get(reason, 0) + 1
-
-    def decode(self, kind: str, data: bytes):
+    def take(self, kind: str, data: bytes, t_recv: float) -> None:
         """Strictly decode one payload; a bad or misaddressed one is dropped and counted."""
-        self.received += 1
-        expect = wire.Sense if kind == "sense" else wire.Rx
+        expect = {"sense": wire.Sense, "rx": wire.Rx, keys.SYNC_KIND_IN: wire.Step}[kind]
         try:
             msg = wire.decode(data, expect)
         except wire.WireError as e:
-            self._drop(f"{kind}_{e.reason}")
-            return None
+            self.host.drop(f"{kind}_{e.reason}")
+            return
         if msg.dst != self.vid:
-            self._drop(f"{kind}_misaddressed")
-            return None
-        return msg
+            self.host.drop(f"{kind}_misaddressed")
+            return
+        if kind == "sense":
+            self.senses.append(msg)
+        elif kind == "rx":
+            self.rxs.append(msg)
+        else:
+            self.steps.append((msg, t_recv))
 
-    def on_decoded(self, kind: str, msg, t_recv: float) -> None:
-        self.now = max(self.now, float(msg.t))
-        event = SenseEvent(msg) if kind == "sense" else RxEvent(msg)
-        if not self.started:
-            self.started = True
-            if kind == "sense":  # the compass first, then power on
-                self.execute(self.vehicle.handle(event, self.now))
-                event = None
-            self.execute(self.vehicle.handle(Start(), self.now))
-        if event is not None:
-            self.execute(self.vehicle.handle(event, self.now))
-        self.fire_timers()
-        lag = (self.clock() - t_recv) * 1000.0
-        self.lag_max_ms = max(self.lag_max_ms, lag)
-        self.lag_peak_ms = max(self.lag_peak_ms, lag)
-
-    def fire_timers(self) -> None:
-        for _ in range(MAX_TIMER_ROUNDS):
-            due = sorted((at, n) for n, at in self.timers.items() if at <= self.now)
-            if not due:
+    def handle_steps(self) -> None:
+        """Every Step whose Senses and Rx are all here, in order."""
+        while self.steps:
+            st, t_recv = self.steps[0]
+            if st.step <= self.host_step:
+                self.steps.pop(0)  # a late mark for a step already handled
+                continue
+            if len(self.senses) + self.n_sense < st.senses or len(self.rxs) + self.n_rx < st.rxs:
                 return
-            for at, name in due:
-                if self.timers.get(name) == at:
-                    del self.timers[name]
-                    self.execute(self.vehicle.handle(TimerEvent(name), self.now))
+            self.steps.pop(0)
+            ns, nr = st.senses - self.n_sense, st.rxs - self.n_rx
+            senses, self.senses = self.senses[:ns], self.senses[ns:]
+            rxs, self.rxs = self.rxs[:nr], self.rxs[nr:]
+            self.n_sense, self.n_rx = st.senses, st.rxs
+            self.deliver(st, senses, rxs, t_recv)
+
+    host_step = 0
+
+    def deliver(self, st: wire.Step, senses: list, rxs: list, t_recv: float) -> None:
+        self.now = st.t
+        self.host_step = st.step
+        status = None
+        for m in self.host.deliver(st.step, st.t, senses, rxs):
+            if type(m) is wire.Status:
+                m = msgspec.structs.replace(m, lag_ms=min(self.lag_max_ms, 1e6))
+                self.lag_max_ms = 0.0
+                status = m
+                self.pub["status"].put(wire.encode(m))
+            else:
+                self.pub["cmd" if type(m) is wire.Cmd else "tx"].put(wire.encode(m))
+        self.ack_pub.put(wire.encode(wire.Ack(
+            src=self.vid, step=st.step, cmds=self.host.cmds, txs=self.host.tx_seq,
+            timer=self.host.next_timer(), status=status)))
+        self.lag_max_ms = max(self.lag_max_ms, (self.clock() - t_recv) * 1000.0)
 
     # ------------------------------------------------------------------ outbound
-    def execute(self, actions) -> None:
-        for a in actions:
-            if isinstance(a, SendCmd):
-                self.pub["cmd"].put(wire.encode(a.cmd))
-            elif isinstance(a, Transmit):
-                self.tx_seq += 1
-                tx = wire.Tx(src=self.vid, dst=a.dst, seq=self.tx_seq, t=self.now,
-                             payload=a.payload)
-                self.pub["tx"].put(wire.encode(tx))
-            elif isinstance(a, Publish):
-                self.publish_status(a.status)
-            elif isinstance(a, SetTimer):
-                self.timers[a.name] = a.at
-
-    def publish_status(self, st: wire.Status, note: str | None = None) -> None:
-        counters = dict(st.counters)
-        counters.update({f"adapter_drop_{k}"[:64]: v for k, v in self.drops.items()})
-        counters["adapter_received"] = self.received
-        counters["adapter_lag_peak_us"] = int(self.lag_peak_ms * 1000)
-        st = msgspec.structs.replace(st, lag_ms=min(self.lag_max_ms, 1e6), counters=counters,
-                                     **({"note": note} if note is not None else {}))
-        self.pub["status"].put(wire.encode(st))
-        self.lag_max_ms = 0.0
-
     def last_status(self) -> None:
-        st = self.vehicle.status()
-        self.publish_status(msgspec.structs.replace(st, t=self.now), note="agent stopping")
+        st = self.host.status(self.host.vehicle.status(), note="agent stopping")
+        st = msgspec.structs.replace(st, t=self.host.now)
+        self.pub["status"].put(wire.encode(st))
 
     def loop(self, stop: StopFlag) -> None:
         while not stop.is_set():
-            if not self.poll():
-                stop.wait(IDLE_S)
+            self.poll(timeout=IDLE_S)
 
 
 def main(args: argparse.Namespace) -> int:
@@ -210,7 +201,7 @@ def main(args: argparse.Namespace) -> int:
         finally:
             agent.last_status()
     finally:
-        close_bounded(session, args.id, agent.subs.values() if agent else ())
+        close_bounded(session, args.id)
     return 0
 
 

@@ -172,8 +172,8 @@ def heal_time(f: sc.Fault) -> float:
 
 
 def settle_time(s: sc.Scenario) -> float:
-    """When the last fault has healed (0 without faults)."""
-    return max((heal_time(f) for f in s.faults), default=0.0)
+    """When the last fault has healed (0 without faults; ``shoal.scenario.settle_time``)."""
+    return sc.settle_time(s)
 
 
 def describe(f: sc.Fault) -> str:
@@ -210,6 +210,11 @@ def process_steps(s: sc.Scenario) -> list[Step]:
     return sorted(steps, key=lambda x: (x.at, order[x.action], x.vehicle))
 
 
+#: (world event kind, its detail's kind) -> the launcher's action
+_ACTIONS = {("fault", "kill"): "kill", ("fault", "restart"): "restart",
+            ("fault", "pause"): "stop", ("resume", None): "cont"}
+
+
 @dataclass
 class Injector:
     """Applies the process faults of a run (``launch`` is a ``shoal.launch.run.Launch``).
@@ -229,13 +234,25 @@ class Injector:
     def __post_init__(self):
         self.steps = process_steps(self.launch.s)
         self.settle_t = settle_time(self.launch.s)
+        self._seen = 0  # world events looked at
 
     def tick(self, t: float) -> None:
-        for step in self.steps:
-            if step.done or step.at > t + 1e-9:
+        """Carry out what the world scheduled: it says on ``world/event`` when a vehicle
+        is to be killed, restarted, paused or resumed, at the exact step the in-process
+        runner does it (docs/sync.md), once that vehicle has handled every step before."""
+        events = self.launch.state.events
+        while self._seen < len(events):
+            ev = events[self._seen]
+            self._seen += 1
+            action = _ACTIONS.get((ev.kind, ev.detail.get("kind")))
+            if action is None or (ev.kind == "fault" and ev.detail.get("source") != "world"):
                 continue
-            step.done = True
-            self._apply(step, t)
+            vid = int(ev.detail.get("vehicle", 0))
+            step = next((x for x in self.steps if not x.done and x.action == action
+                         and x.vehicle == vid), None)
+            if step is not None:
+                step.done = True
+                self._apply(step, float(ev.t))
         for v in self.restarted_at:
             if v not in self.up_at and self._reporting(v, self.launch.state):
                 self.up_at[v] = t
@@ -276,7 +293,6 @@ class Injector:
             self.paused.discard(step.vehicle)
         rec = {"t": float(t), **detail}
         self.applied.append(rec)
-        self.launch.publish_fault_event(rec)
         self.launch.progress.message(f"fault: {step.action} vehicle {step.vehicle} at "
                                      f"t={t:.1f} s")
 
@@ -330,15 +346,10 @@ def run_inproc(s: sc.Scenario, out, run: str | None = None,
     out.mkdir(parents=True, exist_ok=True)
     run = run or re.sub(r"[^A-Za-z0-9_.-]", "_", f"{s.name}-{s.seed}")
     r = InprocRun(s, run, out)  # records Rx to dead vehicles too, as the bus recorder
-    settle = settle_time(s)
-    n_proc = sum(f.kind in PROCESS_KINDS for f in s.faults)
     t_complete, crash = None, None
     try:
         while r.world.t < s.run.max_sim_s - 1e-9:
-            r.step()
-            if r.world.t + 1e-9 >= settle and len(r.process_faults) >= n_proc \
-                    and all(a.paused_until <= r.world.t for a in r.adapters.values()) \
-                    and r.state.complete():
+            if r.iterate():  # complete after every fault settled (InprocRun.complete)
                 t_complete = r.world.t
                 break
     except Exception as e:  # noqa: BLE001 - a crash is the finding

@@ -7,29 +7,25 @@ keys listed in :data:`shoal.launch.summary.WALL_CLOCK_KEYS`).  The world
 (:class:`shoal.vehicle.machine.Vehicle`) are exactly the objects the world and agent
 processes drive; only the adapters differ (docs/scaling.md):
 
-One iteration (sim time t -> t + dt):
+One iteration, at world state ``k`` (sim time ``t_k``), the model of docs/sync.md that the
+world process and its vehicle processes follow too:
 
-1. ``World.step()`` -> the step's outbound messages, in the world's deterministic order
-   (events, clock + truth, every Sense in id order, Rx in arrival order);
-2. each message in that order: world messages go to the run state (and ``run.mcap``); a
-   Sense goes to its vehicle, ``Vehicle.handle(event, t)``; then each vehicle's Rx of the
-   step, in arrival order, as one ``RxBatch`` (each reception handled at its own ``Rx.t``;
-   the vehicles in the order of their first Rx; a single Rx, or a vehicle paused or not
-   yet on, gets ``RxEvent`` s).  A vehicle's actions are applied at once and in order — ``SendCmd`` and ``Transmit`` become the
-   bytes of a ``Cmd`` / ``Tx`` handed to ``World.handle`` (the same decode path as the bus),
-   ``Publish`` a Status for the run state, ``SetTimer`` an entry in a timer heap.  Every
-   message is encoded and decoded strictly, as on the bus: one that does not decode is
-   recorded as ``raw`` and a vehicle drops it and counts it (``adapter_drop_<kind>_<reason>``
-   in its Status counters), exactly as the agent process does;
-3. timers due by t fire in ``(deadline, vehicle id, name)`` order (a timer set while firing
-   and already due fires in the same round);
-4. scheduled process faults (``kill``, ``restart``, ``pause``) due by t are applied.
+1. the vehicles' outputs that take effect now - published while handling step
+   ``k - r`` (``r`` = ``vehicle.reaction_s`` in steps) - go to the world in (vehicle id,
+   order) order: ``Cmd`` / ``Tx`` bytes to ``World.handle`` (the bus's decode path), a
+   ``Status`` to the completion check;
+2. the run ends here if the formation is complete by those Statuses (and every fault has
+   healed), or at ``run.max_sim_s``;
+3. ``World.step()`` -> step ``k + 1``'s messages, in the world's deterministic order; each
+   is recorded and fed to the run state, and each vehicle's Senses and Rx of the step form
+   its batch, handed to its :class:`shoal.vehicle.host.Host` (also when only a timer of
+   it is due); what the host publishes is recorded at once and waits for its step;
+4. process faults (``kill``, ``restart``, ``pause``) due by ``t_{k+1}`` are applied.
 
-Differences from the multi-process adapter (agents/process.py), on purpose: a vehicle's
-commands reach the world before the next step (a perfectly fast agent: zero reaction lag in
-sim time); timers fire at step resolution (dt) with ``now`` = the world's t instead of at
-the next Sense; ``Status.lag_ms`` is 0 (the wall time each handle call took is measured
-separately and reported under ``reaction_lag_ms``, a wall-clock key).
+Every message is encoded and decoded strictly, as on the bus: one that does not decode is
+recorded as ``raw`` and a vehicle drops it and counts it (``adapter_drop_<kind>_<reason>``
+in its Status counters), exactly as the agent process does.  ``Status.lag_ms`` is 0 (the
+wall time each delivery took is reported under ``reaction_lag_ms``, a wall-clock key).
 """
 
 from __future__ import annotations
@@ -44,56 +40,46 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from shoal import keys, wire
+from shoal import formation, keys, wire
 from shoal import scenario as sc
 from shoal.rng import stream
-from shoal.vehicle.events import (
-    Publish,
-    RxBatch,
-    RxEvent,
-    SendCmd,
-    SenseEvent,
-    SetTimer,
-    Start,
-    TimerEvent,
-    Transmit,
-)
-from shoal.vehicle.machine import Vehicle
+from shoal.vehicle.host import Host, step_of
 
 from .signals import Interrupt
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 #: process faults this runner applies itself (the world applies the channel/camera kinds)
 PROCESS_FAULTS = ("kill", "restart", "pause")
-MAX_TIMER_ROUNDS = 100
 #: at most this many handle-time samples are kept for the reaction-lag percentiles
 LAG_SAMPLES = 200_000
 
 
 class Adapter:
-    """One vehicle's in-process adapter: the Vehicle, its timers, its outbound numbering."""
+    """One vehicle's in-process adapter: its Host and what the runner keeps around it."""
 
-    __slots__ = ("vid", "vehicle", "timers", "started", "tx_seq", "received", "alive",
-                 "paused_until", "held", "cmd_key", "tx_key", "status_key", "drops")
+    __slots__ = ("vid", "host", "alive", "paused_until", "held", "cmd_key", "tx_key",
+                 "status_key")
 
     def __init__(self, vid: int, scenario: sc.Scenario, run: str):
         self.vid = vid
-        self.vehicle = Vehicle(vid, scenario, stream(scenario.seed, "vehicle", vid))
-        self.timers: dict[str, float] = {}
-        self.started = False
-        self.tx_seq = 0
-        self.received = 0
+        self.host = Host(vid, scenario, stream(scenario.seed, "vehicle", vid))
         self.alive = True
         self.paused_until = -1.0
-        self.held: list = []
-        self.drops: dict[str, int] = {}
+        self.held: tuple[list, list] = ([], [])
         self.cmd_key = keys.agent(run, vid, "cmd")
         self.tx_key = keys.agent(run, vid, "tx")
         self.status_key = keys.agent(run, vid, "status")
 
+    @property
+    def vehicle(self):
+        return self.host.vehicle
+
 
 class InprocRun:
     """World + N vehicles + run state (+ recorder), stepped by :meth:`run`."""
+
+    _keys = {"cmd": lambda a: a.cmd_key, "tx": lambda a: a.tx_key,
+             "status": lambda a: a.status_key}
 
     def __init__(self, s: sc.Scenario, run: str, out: Path | None = None,
                  record: bool = True, clock=time.perf_counter):
@@ -105,7 +91,14 @@ class InprocRun:
         self.world = World(s, run)
         self.state = RunState(run, s.swarm.count)
         self.adapters = {int(v): Adapter(int(v), s, run) for v in self.world.ids}
-        self.timers: list[tuple[float, int, str]] = []
+        self.r = sc.reaction_steps(s)
+        #: (timer step, vid): when a vehicle must be handed a step even without messages
+        self.timers: list[tuple[int, int]] = []
+        #: state k -> [(vid, message)] published by the vehicles, taking effect at k
+        self.due: dict[int, list] = {}
+        #: each vehicle's latest Status that took effect (None: none since it (re)started)
+        self.effective: dict[int, wire.Status | None] = dict.fromkeys(self.adapters)
+        self.settle_t = sc.settle_time(s)
         self.recorder = None
         if record and out is not None:
             from .recorder import Recorder
@@ -120,10 +113,10 @@ class InprocRun:
         self.lag_max = 0.0
         self.handled = 0
         self.end_reason = ""
+        self.stop_reason = "signal"  # the world process's word for why the clock stopped
         self.failure: str | None = None
         self.wall_run = 0.0
         self.interrupted: str | None = None
-        self._status_seen = False
         self._paused: set[int] = set()
         #: world / vehicle messages that did not decode, by reason (recorded as raw)
         self.invalid: dict[str, int] = {}
@@ -155,51 +148,30 @@ class InprocRun:
         return int(round(self.world.t * 1e9))
 
     # ------------------------------------------------------------------ vehicles
-    def _record(self, key: str, msg) -> None:
-        """Record ``msg`` on ``key`` without feeding the run state (for subclasses)."""
-        if self.recorder is not None:
-            self.recorder.write(key, msg, self._ns())
-
-    def _undecodable(self, a: Adapter, kind: str, reason: str) -> None:
-        """A Sense / Rx for ``a`` that did not decode: dropped and counted, as the agent does."""
-        a.received += 1
-        a.drops[f"{kind}_{reason}"] = a.drops.get(f"{kind}_{reason}", 0) + 1
-
-    def _deliver(self, a: Adapter, msg) -> None:
-        """A decoded Sense / Rx to a live vehicle (held while it is paused)."""
-        if not a.alive:
-            return
+    def _deliver(self, a: Adapter, step: int, senses: list, rxs: list) -> None:
+        """World step ``step``'s batch to a live vehicle (held while it is paused)."""
         if a.paused_until > self.world.t:
-            a.held.append(msg)
+            a.held[0].extend(senses)
+            a.held[1].extend(rxs)
             return
-        a.received += 1
-        now = float(msg.t)
-        event = SenseEvent(msg) if isinstance(msg, wire.Sense) else RxEvent(msg)
         t0 = self.clock()
-        if not a.started:
-            a.started = True
-            if isinstance(msg, wire.Sense):  # the compass first, then power on (as the agent)
-                self._execute(a, a.vehicle.handle(event, now), now)
-                event = None
-            self._execute(a, a.vehicle.handle(Start(), now), now)
-        if event is not None:
-            self._execute(a, a.vehicle.handle(event, now), now)
+        out = a.host.deliver(step, step * self.s.world.dt, senses, rxs)
         self._lag(self.clock() - t0)
+        self._published(a, out, step)
 
-    def _deliver_rx(self, a: Adapter, rxs: list[wire.Rx]) -> None:
-        """A vehicle's receptions of one step, as one :class:`RxBatch` (one by one if it
-        is paused or not yet powered on: the first message powers it on)."""
-        if not a.alive:
-            return
-        if len(rxs) == 1 or not a.started or a.paused_until > self.world.t:
-            for rx in rxs:
-                self._deliver(a, rx)
-            return
-        a.received += len(rxs)
-        now = float(rxs[-1].t)
-        t0 = self.clock()
-        self._execute(a, a.vehicle.handle(RxBatch(tuple(rxs)), now), now)
-        self._lag(self.clock() - t0)
+    def _published(self, a: Adapter, msgs: list, step: int) -> None:
+        """What a vehicle published handling ``step``: on the bus now, in effect at
+        ``step + r``."""
+        if msgs:
+            due = self.due.setdefault(step + self.r, [])
+            for m in msgs:
+                kind = "cmd" if type(m) is wire.Cmd else ("tx" if type(m) is wire.Tx
+                                                          else "status")
+                data, got, _ = self._bus(self._keys[kind](a), m)
+                due.append((a.vid, kind, got if kind == "status" else data))
+        nxt = a.host.next_timer()
+        if nxt is not None:
+            heapq.heappush(self.timers, (step_of(nxt, self.s.world.dt), a.vid))
 
     def _lag(self, dt: float) -> None:
         self.handled += 1
@@ -209,77 +181,81 @@ class InprocRun:
         if dt > self.lag_max:
             self.lag_max = dt
 
-    def _execute(self, a: Adapter, actions, now: float) -> None:
+    def _apply_due(self) -> None:
+        """Step 1 of the iteration: the outputs that take effect at this state."""
+        items = self.due.pop(self.world.steps, None)
+        if not items:
+            return
+        items.sort(key=lambda x: x[0])  # stable: each vehicle's own order is kept
         w = self.world
-        for act in actions:
-            if isinstance(act, SendCmd):
-                w.handle(a.vid, "cmd", self._bus(a.cmd_key, act.cmd)[0])
-            elif isinstance(act, Transmit):
-                a.tx_seq += 1
-                tx = wire.Tx(src=a.vid, dst=act.dst, seq=a.tx_seq, t=now, payload=act.payload)
-                w.handle(a.vid, "tx", self._bus(a.tx_key, tx)[0])
-            elif isinstance(act, Publish):
-                counters = dict(act.status.counters)
-                counters.update({f"adapter_drop_{k}"[:64]: v for k, v in a.drops.items()})
-                counters["adapter_received"] = a.received
-                st = msgspec.structs.replace(act.status, lag_ms=0.0, counters=counters)
-                self._bus(a.status_key, st)
-                self._status_seen = True
-            elif isinstance(act, SetTimer):
-                a.timers[act.name] = act.at
-                heapq.heappush(self.timers, (act.at, a.vid, act.name))
+        for vid, kind, m in items:
+            if kind == "status":
+                if m is not None:
+                    self.effective[vid] = m
+            else:
+                w.handle(vid, kind, m)
 
-    def _fire_timers(self) -> None:
-        now = self.world.t
-        for _ in range(MAX_TIMER_ROUNDS):
-            if not self.timers or self.timers[0][0] > now:
-                return
-            while self.timers and self.timers[0][0] <= now:
-                at, vid, name = heapq.heappop(self.timers)
-                a = self.adapters[vid]
-                if a.timers.get(name) != at or not a.alive or not a.started:
-                    continue  # replaced, or the vehicle is gone
-                if a.paused_until > now:
-                    heapq.heappush(self.timers, (a.paused_until, vid, name))
-                    a.timers[name] = a.paused_until
-                    continue
-                del a.timers[name]
-                t0 = self.clock()
-                self._execute(a, a.vehicle.handle(TimerEvent(name), now), now)
-                self._lag(self.clock() - t0)
+    def complete(self) -> bool:
+        """The formation is complete by the Statuses in effect, after every fault."""
+        if self.world.t + 1e-9 < self.settle_t or self._faults or self._paused:
+            return False
+        live = {v for v, a in self.adapters.items() if a.alive}
+        return formation.complete(self.effective, live)
+
+    def _due_timers(self, step: int) -> set[int]:
+        """Vehicles with a timer due at ``step`` (stale heap entries skipped)."""
+        out = set()
+        dt = self.s.world.dt
+        while self.timers and self.timers[0][0] <= step:
+            _, vid = heapq.heappop(self.timers)
+            nxt = self.adapters[vid].host.next_timer()
+            if nxt is not None and step_of(nxt, dt) <= step:
+                out.add(vid)
+        return out
 
     # ------------------------------------------------------------------ process faults
     def _process_faults(self) -> None:
-        t = self.world.t
+        t, step = self.world.t, self.world.steps
+        for vid in sorted(self._paused):  # SIGCONT: what it was sent meanwhile, as one step
+            a = self.adapters[vid]
+            if a.paused_until <= t + 1e-9:
+                self._paused.discard(vid)
+                a.paused_until = -1.0
+                (senses, rxs), a.held = a.held, ([], [])
+                if a.alive:
+                    self._deliver(a, step, senses, rxs)
         while self._faults and self._faults[0].at_s <= t + 1e-9:
             f = self._faults.pop(0)
             a = self.adapters.get(int(f.vehicle))
             if a is None:
                 continue
             if f.kind in ("kill", "restart"):
-                a.alive = False
-                a.timers.clear()
-                self.state.liveliness(keys.alive(self.run_name, f"agent/{a.vid}"), False)
-                self.world.link_lost(a.vid)  # as the world process does when the token goes
+                self._kill(a)
                 if f.kind == "restart":  # a new process: a fresh Vehicle, powered on anew
-                    fresh = Adapter(a.vid, self.s, self.run_name)
-                    self.adapters[a.vid] = fresh
+                    self.adapters[a.vid] = Adapter(a.vid, self.s, self.run_name)
                     self.state.liveliness(keys.alive(self.run_name, f"agent/{a.vid}"), True)
-            elif f.kind == "pause":  # SIGSTOP: inbound messages wait, timers wait
+            elif f.kind == "pause" and a.alive:  # SIGSTOP: its steps wait, its timers wait
                 a.paused_until = t + float(f.duration_s or 0.0)
                 self._paused.add(a.vid)
-            self.process_faults.append({"t": t, "kind": f.kind, "vehicle": int(f.vehicle)})
-        for vid in sorted(self._paused):
-            a = self.adapters[vid]
-            if a.paused_until <= t:  # SIGCONT: the queued messages, in order
-                self._paused.discard(vid)
-                held, a.held = a.held, []
-                for msg in held:
-                    self._deliver(a, msg)
+            rec = {"t": t, "kind": f.kind, "vehicle": int(f.vehicle)}
+            self.process_faults.append(rec)
+            self._bus(keys.world(self.run_name, "event"), wire.Event(
+                t=t, kind="fault", detail={"kind": f.kind, "vehicle": int(f.vehicle),
+                                           "source": "world"}))
+
+    def _kill(self, a: Adapter) -> None:
+        """Its process is gone: what it published that has not taken effect is lost."""
+        a.alive = False
+        self.effective[a.vid] = None
+        for items in self.due.values():
+            items[:] = [x for x in items if x[0] != a.vid]
+        self.state.liveliness(keys.alive(self.run_name, f"agent/{a.vid}"), False)
+        self.world.link_lost(a.vid)  # as the world process does when the token goes
 
     # ------------------------------------------------------------------ the loop
     def step(self) -> None:
-        batches: dict[int, list[wire.Rx]] = {}  # each vehicle's Rx of this step, in order
+        """Steps 3-4 of the iteration (see the module docstring)."""
+        batches: dict[int, tuple[list, list]] = {}  # each vehicle's Senses and Rx
         for key, msg in self.world.step():
             _, got, reason = self._bus(key, msg)
             dst = getattr(msg, "dst", None)
@@ -289,20 +265,29 @@ class InprocRun:
             if not a.alive:  # recorded above (the world publishes it), nobody reads it
                 continue
             if got is None:
-                self._undecodable(a, "sense" if isinstance(msg, wire.Sense) else "rx", reason)
-            elif type(got) is wire.Rx:
-                b = batches.get(a.vid)
-                if b is None:
-                    batches[a.vid] = [got]
-                else:
-                    b.append(got)
-            else:
-                self._deliver(a, got)
-        for vid, rxs in batches.items():  # the world sends every Sense of a step first
-            self._deliver_rx(self.adapters[vid], rxs)
-        self._fire_timers()
+                a.host.drop(f"{'sense' if isinstance(msg, wire.Sense) else 'rx'}_{reason}")
+                continue
+            b = batches.get(a.vid)
+            if b is None:
+                b = batches[a.vid] = ([], [])
+            b[type(got) is wire.Rx].append(got)
+        step = self.world.steps
+        for vid in self._due_timers(step):
+            batches.setdefault(vid, ([], []))
+        for vid in sorted(batches):
+            a = self.adapters[vid]
+            if a.alive:
+                self._deliver(a, step, *batches[vid])
         if self._faults or self._paused:
             self._process_faults()
+
+    def iterate(self) -> bool:
+        """One iteration (module docstring); True when the run ends here, complete."""
+        self._apply_due()
+        if self.complete():
+            return True
+        self.step()
+        return False
 
     def run(self, progress=None, should_stop=lambda: None) -> bool:
         """Step until the formation is complete, ``max_sim_s``, or ``should_stop()`` says why.
@@ -311,16 +296,15 @@ class InprocRun:
         """
         max_t = self.s.run.max_sim_s
         wall0 = self.clock()
+        self.begin()
         try:
             while True:
-                self.step()
-                if self._status_seen:
-                    self._status_seen = False
-                    if self.state.complete():
-                        self.end_reason = "formation complete"
-                        return True
+                if self.iterate():
+                    self.end_reason, self.stop_reason = "formation complete", "complete"
+                    return True
                 if self.world.t >= max_t - 1e-9:
                     self.end_reason = f"max_sim_s ({max_t:g} s) reached"
+                    self.stop_reason = "max_sim_s"
                     return False
                 why = should_stop()
                 if why:
@@ -331,8 +315,27 @@ class InprocRun:
                     progress(self)
         finally:
             self.wall_run = self.clock() - wall0
+            self.end()
             # the last sim time seen is the world's own (truth comes only every 1/truth_hz)
             self.state.t = max(self.state.t, self.world.t)
+
+    def begin(self) -> None:
+        """What a run with processes records before the first step: the launcher's
+        ``Ctl(start)``, the world's ``start`` event."""
+        self._bus(keys.ctl(self.run_name), wire.Ctl(cmd="start"))
+        self._bus(keys.world(self.run_name, "event"), wire.Event(t=0.0, kind="start"))
+
+    def end(self) -> None:
+        """... and after the last: the world's ``stop`` event, the launcher's
+        ``Ctl(stop)``, every live vehicle's last Status (its process stopping)."""
+        t = self.world.t
+        self._bus(keys.world(self.run_name, "event"),
+                  wire.Event(t=t, kind="stop", detail={"reason": self.stop_reason}))
+        self._bus(keys.ctl(self.run_name), wire.Ctl(cmd="stop"))
+        for a in self.adapters.values():
+            if a.alive and a.host.started:
+                st = a.host.status(a.host.vehicle.status(), note="agent stopping")
+                self._bus(a.status_key, msgspec.structs.replace(st, t=a.host.now))
 
     # ------------------------------------------------------------------ the record
     def world_report(self) -> dict:
@@ -341,7 +344,7 @@ class InprocRun:
         rep.update({"run": self.run_name, "sim_s": float(self.world.t),
                     "wall_s": self.wall_run, "rtf_target": self.s.run.rtf,
                     "rtf_achieved": self.world.t / self.wall_run if self.wall_run > 0 else 0.0,
-                    "stop_reason": "inproc", "mode": "inproc", "bus_invalid": dict(self.invalid),
+                    "stop_reason": self.stop_reason, "mode": "inproc", "bus_invalid": dict(self.invalid),
                     "process_faults": self.process_faults})
         return rep
 

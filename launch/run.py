@@ -38,6 +38,8 @@ from .supervisor import ProcSpec, Supervisor, SupervisorError, child_env, descri
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 SECRET = "<secret>"
+#: message types only the world publishes (the recorder reports how many it has)
+WORLD_MESSAGES = (wire.Sense, wire.Rx, wire.Clock, wire.Truth, wire.Event)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -48,7 +50,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a scenario key (repeatable), e.g. --set pattern.d_e=3.0")
     p.add_argument("--seed", type=int, default=None, help="override the scenario seed")
-    p.add_argument("--rtf", type=float, default=None, help="override run.rtf (real-time factor)")
+    p.add_argument("--rtf", type=rtf_arg, default=None, metavar="X|max",
+                   help="cap on the real-time factor (run.rtf); 'max': as fast as the slowest "
+                        "vehicle allows (docs/sync.md)")
     p.add_argument("--dry-run", action="store_true",
                    help="print the launch plan (every process and its command line) and exit")
     p.add_argument("--video", action="store_true", help="also write replay.mp4")
@@ -80,6 +84,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="with --inproc: do not write run.mcap (large swarms)")
 
 
+def rtf_arg(text: str) -> float | str:
+    """``--rtf``: a positive finite number or "max" (argparse exits 2 naming the flag)."""
+    if text.strip().lower() == "max":
+        return "max"
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number or 'max'") from None
+    if not (x > 0 and x < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text!r} must be > 0 (or 'max')")
+    return x
+
+
 # ------------------------------------------------------------------------ the plan
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
@@ -104,9 +121,10 @@ def _auth(user: str, creds: dict[str, str] | None) -> tuple[str, ...]:
 
 
 def plan(s: sc.Scenario, out: Path, port: int, run: str,
-         creds: dict[str, str] | None, camera_video=()) -> list[ProcSpec]:
+         creds: dict[str, str] | None, camera_video=(), auto_stop: bool = True) -> list[ProcSpec]:
     """Every process of the run with its command line (``creds`` None: no access control;
-    ``camera_video``: vehicle ids whose camera video the world writes)."""
+    ``camera_video``: vehicle ids whose camera video the world writes; ``auto_stop``
+    False: the world does not end the run when the formation is complete)."""
     endpoint = f"tcp/127.0.0.1:{port}"
     scen = str(out / "scenario.json")
     auth = ("--auth-dir", str(out / "auth")) if creds is not None else ("--no-auth",)
@@ -115,6 +133,7 @@ def plan(s: sc.Scenario, out: Path, port: int, run: str,
              ProcSpec("world", _shoal("world", "--scenario", scen, "--run", run,
                                       "--connect", endpoint, *_auth("world", creds),
                                       "--out", str(out),
+                                      *(() if auto_stop else ("--no-auto-stop",)),
                                       *(a for v in camera_video
                                         for a in ("--camera-video", str(v)))))]
     for i in range(1, s.swarm.count + 1):
@@ -141,7 +160,7 @@ def redact(argv) -> list[str]:
 
 def format_plan(s: sc.Scenario, specs: list[ProcSpec], out: Path, run: str, port: int,
                 acl: bool) -> str:
-    lines = [f"scenario {s.name} (seed {s.seed}, {s.swarm.count} vehicles, rtf {s.run.rtf:g}, "
+    lines = [f"scenario {s.name} (seed {s.seed}, {s.swarm.count} vehicles, rtf {s.run.rtf if s.run.rtf == 'max' else format(s.run.rtf, 'g')}, "
              f"max_sim_s {s.run.max_sim_s:g}), run '{run}', out {out}, "
              f"router tcp/127.0.0.1:{port}, access control {'on' if acl else 'off'}"]
     for spec in specs:
@@ -216,6 +235,10 @@ class Launch:
         self.t_complete: float | None = None
         #: the end-of-record barrier's outcome (:meth:`_drain_world_tail`)
         self.tail: dict | None = None
+        #: messages the world published that are recorded, and the count last reported
+        self.world_recorded, self._recorded_sent = 0, -1
+        #: the world ends the run itself when the formation is complete (docs/sync.md)
+        self.auto_stop = True
 
     # ------------------------------------------------------------- zenoh plumbing
     def open_session(self, creds) -> None:
@@ -244,14 +267,6 @@ class Launch:
         self.session.put(keys.ctl(self.run), wire.encode(wire.Ctl(cmd=cmd)),
                          congestion_control=self._block)
 
-    def publish_fault_event(self, rec: dict) -> None:
-        """A process fault the launcher applied, on ``world/event`` (recorded like the
-        world's own fault events, at the sim time the launcher observed)."""
-        detail = {k: v for k, v in rec.items() if k != "t"}
-        ev = wire.Event(t=max(0.0, float(rec["t"])), kind="fault", detail=detail)
-        self.session.put(keys.world(self.run, "event"), wire.encode(ev),
-                         congestion_control=self._block)
-
     def drain(self, limit: int = 5000) -> int:
         """Move pending samples into the recorder and the state; returns how many."""
         n = 0
@@ -275,12 +290,23 @@ class Launch:
                 break
             n += 1
             key = str(sample.key_expr)
-            if skip_known and is_bus_key(self.run, self.s.swarm.count, key):
-                continue  # already delivered by its specific subscriber
+            if skip_known and (is_bus_key(self.run, self.s.swarm.count, key)
+                               or keys.parse_sync(key) is not None
+                               or key == keys.recorded(self.run)):
+                continue  # already delivered by its specific subscriber, or barrier traffic
             msg = self.recorder.record_sample(key, sample.payload.to_bytes(), wall_ns)
             if msg is not None:
                 self.state.feed(key, msg)
+                if type(msg) in WORLD_MESSAGES:
+                    self.world_recorded += 1
         return n
+
+    def report_recorded(self) -> None:
+        """Tell the world how far the record is (its flow control: docs/sync.md)."""
+        if self.session is not None and self.world_recorded != self._recorded_sent:
+            self._recorded_sent = self.world_recorded
+            self.session.put(keys.recorded(self.run),
+                             wire.encode(wire.Recorded(world_msgs=self.world_recorded)))
 
     # ------------------------------------------------------------- stages
     def wait_until(self, what: str, cond, timeout: float, watch: list) -> None:
@@ -347,7 +373,9 @@ class Launch:
             self.injector.tick(self.state.t)
             for hook in self.hooks:
                 hook(self)
-            if self.state.complete() and self.injector.settled(self.state) \
+            self.report_recorded()
+            if not self.auto_stop and self.state.complete() \
+                    and self.injector.settled(self.state) \
                     and not any(hold(self) for hold in self.holds):
                 self.t_complete = self.state.t
                 self.end_reason = "formation complete"
@@ -364,6 +392,10 @@ class Launch:
                         why = self.world_stop_reason()
                         if why == "max_sim_s":  # it stops itself there; the last Clock
                             self.end_reason = "world reached max_sim_s"  # may be in flight
+                            return
+                        if why == "complete":  # it decided by the Statuses in effect
+                            self.t_complete = (self.world_report() or {}).get("sim_s")
+                            self.end_reason = "formation complete"
                             return
                     self.failure = (f"{child.name} died unexpectedly "
                                     f"({describe_exit(child.exit_code)}) at t={self.state.t:.1f} s"
@@ -558,9 +590,10 @@ def execute(args, s: sc.Scenario, out: Path, hooks=(), holds=(), on_launch=None)
     if not args.no_acl:
         creds = acl.make_credentials(s.swarm.count)
         acl.write_auth_dir(out / "auth", creds)
-    specs = plan(s, out, port, run, creds, camera_videos(args))
+    auto_stop = not hooks and not holds
+    specs = plan(s, out, port, run, creds, camera_videos(args), auto_stop=auto_stop)
     launch = Launch(args, s, out, port, run, creds)
-    launch.hooks, launch.holds = list(hooks), list(holds)
+    launch.hooks, launch.holds, launch.auto_stop = list(hooks), list(holds), auto_stop
     if on_launch is not None:
         on_launch(launch)
     code = EXIT_OK

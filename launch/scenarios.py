@@ -27,7 +27,7 @@ def load(spec: str, sets: list[str] = (), seed: int | None = None,
     if seed is not None:
         overrides.append(f"seed={int(seed)}")
     if rtf is not None:
-        overrides.append(f"run.rtf={float(rtf)!r}")
+        overrides.append('run.rtf="max"' if rtf == "max" else f"run.rtf={float(rtf)!r}")
     data, source = scenario_io.raw_table(spec)
     return sc.from_dict(sc.apply_overrides(data, overrides)), source
 

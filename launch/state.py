@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shoal import keys, wire
+from shoal import formation, keys, wire
 
 ARRIVED = "arrived"
 #: message types the run state only counts (every Sense and Rx of a run)
@@ -141,20 +141,10 @@ class RunState:
         return max(epochs) if epochs else None
 
     def complete(self) -> bool:
-        """The formation is complete (see the module docstring)."""
+        """The formation is complete (see the module docstring; ``shoal.formation``)."""
         live = self.live_agents()
-        if not live:
-            return False
-        if any(v not in self.vehicles or not self.vehicles[v].fresh for v in live):
-            return False
-        latest = [self.vehicles[v].latest for v in live]
-        if any(s is None or s.phase != ARRIVED for s in latest):
-            return False
-        epochs = {s.epoch for s in latest}
-        if len(epochs) != 1:
-            return False
-        members = {int(m) for m in latest[0].members}
-        return bool(members) and members == live
+        return formation.complete(
+            {v: (log.latest if log.fresh else None) for v, log in self.vehicles.items()}, live)
 
     def t_cvg(self) -> float | None:
         """Sim time at which the last member of the final epoch reported arrival."""

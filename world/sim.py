@@ -26,6 +26,7 @@ import msgspec
 import numpy as np
 
 from shoal import keys, spawn, wire
+from shoal import scenario as sc
 from shoal.ids import VehicleId, vehicle_ids
 from shoal.rng import stream
 from shoal.scenario import Fault, Scenario
@@ -299,7 +300,7 @@ class World:
         self._events = []
         if (self.steps - 1) % self._truth_every == 0:
             out.append((self._clock_key, wire.Clock(t=self.t, step=self.steps,
-                                                    rtf=self.s.run.rtf)))
+                                                    rtf=min(sc.rtf_cap(self.s), 1e6))))
             out.append((self._truth_key, wire.Truth(
                 t=self.t, poses=self.physics.poses(),
                 contacts=tuple((a, b, min(sp, 1e6)) for a, b, sp in self._contacts))))

@@ -8,6 +8,9 @@ from .ids import VehicleId
 ROOT = "shoal"
 AGENT_KINDS_OUT = ("cmd", "tx", "status")  # a vehicle publishes these
 AGENT_KINDS_IN = ("sense", "rx")  # a vehicle subscribes to these
+#: the sim-time barrier's keys (docs/sync.md): ``step`` world -> vehicle, ``ack`` vehicle ->
+#: world; control traffic, not recorded
+SYNC_KIND_IN, SYNC_KIND_OUT = "step", "ack"
 
 
 def prefix(run: str) -> str:
@@ -18,7 +21,7 @@ def prefix(run: str) -> str:
 
 def agent(run: str, vid: VehicleId, kind: str) -> str:
     """``shoal/<run>/agent/<id>/<kind>``, kind in cmd|sense|tx|rx|status."""
-    if kind not in AGENT_KINDS_OUT + AGENT_KINDS_IN:
+    if kind not in AGENT_KINDS_OUT + AGENT_KINDS_IN + (SYNC_KIND_IN, SYNC_KIND_OUT):
         raise ValueError(f"unknown agent key kind {kind!r}")
     return f"{prefix(run)}/agent/{int(vid)}/{kind}"
 
@@ -42,11 +45,33 @@ def parse_agent(key: str) -> tuple[VehicleId, str] | None:
     return VehicleId(vid), parts[4]
 
 
+def sync(run: str, vid: VehicleId, kind: str) -> str:
+    """``shoal/<run>/agent/<id>/<kind>`` for the barrier's kinds (step, ack)."""
+    if kind not in (SYNC_KIND_IN, SYNC_KIND_OUT):
+        raise ValueError(f"unknown sync key kind {kind!r}")
+    return f"{prefix(run)}/agent/{int(vid)}/{kind}"
+
+
+def parse_sync(key: str) -> tuple[VehicleId, str] | None:
+    """(id, kind) of a barrier key (``agent/<id>/step|ack``), or None."""
+    parts = str(key).split("/")
+    if len(parts) != 5 or parts[0] != ROOT or parts[2] != "agent" \
+            or parts[4] not in (SYNC_KIND_IN, SYNC_KIND_OUT) or not parts[3].isdigit():
+        return None
+    vid = int(parts[3])
+    return (VehicleId(vid), parts[4]) if vid > 0 else None
+
+
 def world(run: str, kind: str) -> str:
     """``shoal/<run>/world/<kind>``: clock, truth, event (faults, vanished processes)."""
     if kind not in ("clock", "truth", "event"):
         raise ValueError(f"unknown world key kind {kind!r}")
     return f"{prefix(run)}/world/{kind}"
+
+
+def recorded(run: str) -> str:
+    """``shoal/<run>/sync/recorded``: the recorder's progress (launcher -> world)."""
+    return f"{prefix(run)}/sync/recorded"
 
 
 def ctl(run: str) -> str:

@@ -117,8 +117,13 @@ class Strategy(_S):
 
 
 class Run(_S):
-    rtf: Pos = 20.0
+    #: real-time factor: a cap on sim seconds per wall second with processes (the world also
+    #: waits for its slowest vehicle, docs/sync.md); "max": as fast as the slowest allows
+    rtf: Pos | Literal["max"] = 20.0
     max_sim_s: Pos = 1800.0
+    #: wall seconds a vehicle may keep the world waiting before it is declared stalled and
+    #: the world goes on without it (docs/sync.md)
+    stall_grace_s: Pos = 10.0
 
 
 class World(_S):
@@ -145,6 +150,9 @@ class Vehicle(_S):
     drag_linear: NonNeg = 5.0
     drag_quadratic: NonNeg = 20.0
     blocked_after_s: Pos = 3.0
+    #: sim seconds from a vehicle's inputs to its actions taking effect in the world (the
+    #: barrier's lookahead, docs/sync.md); the same in-process and with processes
+    reaction_s: Pos = 0.05
 
 
 class Camera(_S):
@@ -337,6 +345,23 @@ def loads(text: str, sets: list[str] = ()) -> Scenario:
 def to_dict(s: Scenario) -> dict[str, Any]:
     """The full scenario with every default filled in (JSON-able; echoed in summary.json)."""
     return msgspec.to_builtins(s)
+
+
+def rtf_cap(s: Scenario) -> float:
+    """``run.rtf`` as a number (``inf`` for "max")."""
+    return math.inf if s.run.rtf == "max" else float(s.run.rtf)
+
+
+def reaction_steps(s: Scenario) -> int:
+    """``vehicle.reaction_s`` in world steps (at least one: an action computed from a
+    step's inputs takes effect at a later step)."""
+    return max(1, math.ceil(s.vehicle.reaction_s / s.world.dt - 1e-9))
+
+
+def settle_time(s: Scenario) -> float:
+    """When the last fault has healed (0 without faults): a kill or restart when applied,
+    a fault with a duration at its end."""
+    return max((f.at_s + (f.duration_s or 0.0) for f in s.faults), default=0.0)
 
 
 def eps_tr(s: Scenario) -> float:

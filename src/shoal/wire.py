@@ -174,9 +174,13 @@ class Status(_Msg, tag="status"):
 
 
 class Clock(_Msg, tag="clock"):
+    """``limit``: what held the world back since the last Clock (docs/sync.md): "world"
+    (stepping), "rtf cap", "vehicle N", "recorder", "" (in-process)."""
+
     t: Time
     step: Seq
     rtf: Dist
+    limit: Name = ""
     v: Version = 1
 
 
@@ -216,11 +220,54 @@ class Ctl(_Msg, tag="ctl"):
     v: Version = 1
 
 
-Message = Cmd | Sense | Tx | Rx | Status | Clock | Truth | Event | Ctl
+# ---------------------------------------------------------------- the sim-time barrier
+class Step(_Msg, tag="step"):
+    """World -> vehicle ``dst``: world step ``step`` (sim time ``t``) is over for you.
+
+    ``senses`` and ``rxs`` count every Sense and Rx the world has published to ``dst`` up to
+    and including this step (they travel on other keys, so the vehicle waits until it has
+    that many before it handles the step).  Sent only for steps that brought ``dst``
+    something or at which one of its timers is due (docs/sync.md)."""
+
+    dst: Vid
+    step: Seq
+    t: Time
+    senses: Seq
+    rxs: Seq
+    v: Version = 1
+
+
+class Ack(_Msg, tag="ack"):
+    """Vehicle ``src`` -> world: every input up to world step ``step`` is handled.
+
+    ``cmds`` / ``txs`` count the Cmd and Tx it has published since it started (the world
+    waits for them before it applies that step's outputs); ``timer`` is its earliest
+    pending timer deadline (None: none); ``status`` its latest Status if the step made one
+    (the world's completion check reads it)."""
+
+    src: Vid
+    step: Seq
+    cmds: Seq
+    txs: Seq
+    timer: Time | None = None
+    status: Status | None = None
+    v: Version = 1
+
+
+class Recorded(_Msg, tag="recorded"):
+    """Recorder -> world: how many of the world's messages it has recorded (flow control:
+    the world never runs more than a window ahead of the record)."""
+
+    world_msgs: Seq
+    v: Version = 1
+
+
+Message = Cmd | Sense | Tx | Rx | Status | Clock | Truth | Event | Ctl | Step | Ack | Recorded
 
 _encoder = msgspec.msgpack.Encoder()
 _decoders = {
-    t: msgspec.msgpack.Decoder(t) for t in (Cmd, Sense, Tx, Rx, Status, Clock, Truth, Event, Ctl)
+    t: msgspec.msgpack.Decoder(t) for t in (Cmd, Sense, Tx, Rx, Status, Clock, Truth, Event, Ctl, Step, Ack,
+              Recorded)
 }
 _any = msgspec.msgpack.Decoder(Message)
 
