@@ -14,7 +14,7 @@ from shoal.launch import inproc, scaling, scenarios
 from shoal import scenario as sc
 from shoal import wire
 from shoal.vehicle import planning
-from shoal.vehicle.events import RxBatch, RxEvent, SetTimer
+from shoal.vehicle.events import RxBatch, RxEvent, SenseEvent, SetTimer
 
 
 def _run(n=30, until=15.0):
@@ -22,7 +22,7 @@ def _run(n=30, until=15.0):
     r = inproc.InprocRun(sc.from_dict(sc.to_dict(scaling.scaled(base, n, 2.0))), "batch",
                          None, record=False)
     while r.world.t < until:
-        r.step()
+        r.iterate()
     return r
 
 
@@ -43,27 +43,30 @@ def _receive_state(v):
 def test_a_batch_leaves_the_vehicle_as_the_same_receptions_one_by_one(twins):
     one, many = twins  # two identical runs (same seed) in the sharing phase
     for _ in range(200):
+        for run in (one, many):
+            run._apply_due()
         out = one.world.step()
         assert [m for _, m in many.world.step()] == [m for _, m in out]
+        step = one.world.steps
+        senses: dict[int, list] = {}
         by_dst: dict[int, list] = {}
         for _, msg in out:
-            if isinstance(msg, wire.Sense) and one.adapters[int(msg.dst)].started:
-                one._deliver(one.adapters[int(msg.dst)], msg)
-                many._deliver(many.adapters[int(msg.dst)], msg)
+            if isinstance(msg, wire.Sense):
+                senses.setdefault(int(msg.dst), []).append(msg)
             elif isinstance(msg, wire.Rx):
                 by_dst.setdefault(int(msg.dst), []).append(msg)
         busy = {v: rxs for v, rxs in by_dst.items()
-                if len(rxs) >= 2 and one.adapters[v].started}
-        if len(busy) < 10:  # the same receptions one by one in both: still twins
-            for v, rxs in by_dst.items():
-                for run in (one, many):
-                    for rx in rxs:
-                        run._deliver(run.adapters[v], rx)
-            one._fire_timers()
-            many._fire_timers()
+                if len(rxs) >= 2 and one.adapters[v].host.started}
+        if len(busy) < 10:  # the same step in both: still twins
+            for run in (one, many):
+                for v in sorted(set(senses) | set(by_dst) | run._due_timers(step)):
+                    run._deliver(run.adapters[v], step, senses.get(v, []), by_dst.get(v, []))
             continue
         for v, rxs in sorted(busy.items()):  # the property, on every busy vehicle
             a, b = one.adapters[v].vehicle, many.adapters[v].vehicle
+            for sense in senses.get(v, []):
+                a.handle(SenseEvent(sense), float(sense.t))
+                b.handle(SenseEvent(sense), float(sense.t))
             assert _receive_state(a) == _receive_state(b)
             timers_a = {}
             for rx in rxs:

@@ -1,8 +1,10 @@
-"""The agent adapter hands its vehicle the queued messages of both inputs in sim-time order.
+"""The agent adapter hands its vehicle a world step only once everything of it is here.
 
-A stalled agent (SIGSTOP, a starved core) finds Senses and Rx queued in two FIFOs; handled
-one FIFO after the other, the Senses would run its clock past every peer's queued heartbeat
-and it would declare them lost.  Fakes stand in for zenoh (no network)."""
+Senses, Rx and the world's Step marks travel on three keys, so they may arrive in any
+interleaving (each key keeps its own order).  Whatever the interleaving, the vehicle must
+see the same sequence: a step's Senses, then its receptions, handled when its Step is
+complete, with an Ack after it; a bad or misaddressed message is dropped and counted.
+Fakes stand in for zenoh (no network)."""
 
 from types import SimpleNamespace
 
@@ -22,14 +24,6 @@ positions = [[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, 3.0, 0.0]]
 """)
 
 
-class Fifo:
-    def __init__(self):
-        self.items = []
-
-    def try_recv(self):
-        return self.items.pop(0) if self.items else None
-
-
 class FakeSession:
     def __init__(self):
         self.subs, self.puts = {}, []
@@ -37,9 +31,9 @@ class FakeSession:
     def declare_publisher(self, key, **_):
         return SimpleNamespace(put=lambda data, key=key: self.puts.append((key, data)))
 
-    def declare_subscriber(self, key, _handler):
-        self.subs[key] = Fifo()
-        return self.subs[key]
+    def declare_subscriber(self, key, callback):
+        self.subs[key] = callback
+        return SimpleNamespace(undeclare=lambda: None)
 
     def liveliness(self):
         return SimpleNamespace(declare_token=lambda key: SimpleNamespace(undeclare=lambda: None))
@@ -49,36 +43,68 @@ FAKE_ZENOH = SimpleNamespace(handlers=SimpleNamespace(FifoChannel=lambda n: None
                              CongestionControl=SimpleNamespace(BLOCK=1, DROP=2))
 
 
-def sample(msg):
-    data = wire.encode(msg)
+def sample(data):
     return SimpleNamespace(payload=SimpleNamespace(to_bytes=lambda: data))
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_queued_sense_and_rx_reach_the_vehicle_in_sim_time_order(seed):
+def streams(n_steps=10, seed=0):
+    """Per key, in order: the world's messages to vehicle 2 over ``n_steps`` steps."""
+    rng = np.random.default_rng(seed)
+    sense, rx, step = [], [], []
+    ns = nr = 0
+    for j in range(1, n_steps + 1):
+        t = j * 0.05
+        for _ in range(rng.integers(0, 3)):
+            sense.append(wire.encode(wire.Sense(dst=2, t=t, compass_deg=0.0)))
+            ns += 1
+        for _ in range(rng.integers(0, 3)):
+            nr += 1
+            rx.append(wire.encode(wire.Rx(dst=2, src=1, pid=nr, t_sent=t - 0.04, t=t - 0.01,
+                                          payload=b"x")))
+        step.append(wire.encode(wire.Step(dst=2, step=j, t=t, senses=ns, rxs=nr)))
+    return {"sense": sense, "rx": rx, "step": step}
+
+
+def run_agent(order_seed: int, junk: bool = False):
     session = FakeSession()
     agent = Agent(FAKE_ZENOH, session, "order", 2, SCEN)
     seen = []
+
     def handle(ev, now):
         msg = getattr(ev, "sense", None) or getattr(ev, "rx", None)
-        seen.append((type(ev).__name__, None if msg is None else msg.t))
+        seen.append((type(ev).__name__, round(now, 6), None if msg is None else msg.t))
         return []
 
     agent.vehicle.handle = handle
-    rng = np.random.default_rng(seed)
-    t_sense = np.sort(rng.uniform(0, 30, 12)).round(3)
-    t_rx = np.sort(rng.uniform(0, 30, 8)).round(3)
-    sense_q = next(q for k, q in session.subs.items() if k.endswith("/sense"))
-    rx_q = next(q for k, q in session.subs.items() if k.endswith("/rx"))
-    sense_q.items = [sample(wire.Sense(dst=2, t=float(t), compass_deg=0.0)) for t in t_sense]
-    rx_q.items = [sample(wire.Rx(dst=2, src=1, pid=i + 1, t_sent=float(t) - 0.5, t=float(t),
-                                 payload=b"x")) for i, t in enumerate(t_rx)]
-    rx_q.items.insert(3, sample(wire.Rx(dst=3, src=1, pid=99, t_sent=1.0, t=2.0, payload=b"x")))
-    junk = SimpleNamespace(payload=SimpleNamespace(to_bytes=lambda: b"\x00junk"))
-    sense_q.items.insert(5, junk)
-    assert agent.poll() == 12 + 8 + 2  # every message taken off the queues, bad ones too
-    times = [t for kind, t in seen if kind in ("SenseEvent", "RxEvent")]
-    assert times == sorted(times) and len(times) == 12 + 8
+    queues = {k: list(v) for k, v in streams().items()}
+    if junk:
+        queues["sense"].insert(2, b"\x00junk")
+        queues["rx"].insert(1, wire.encode(wire.Rx(dst=3, src=1, pid=99, t_sent=0.0, t=0.01,
+                                                   payload=b"x")))
+    cb = {k: next(c for key, c in session.subs.items() if key.endswith("/" + k))
+          for k in queues}
+    rng = np.random.default_rng(order_seed)
+    while any(queues.values()):  # a random interleaving; each key in its own order
+        k = rng.choice([k for k, q in queues.items() if q])
+        cb[k](sample(queues[k].pop(0)))
+        if rng.random() < 0.3:
+            agent.poll()
+    agent.poll()
+    acks = [wire.decode(d, wire.Ack) for key, d in session.puts if key.endswith("/ack")]
+    return agent, seen, acks
+
+
+@pytest.mark.parametrize("order_seed", [0, 1, 2, 3])
+def test_every_interleaving_gives_the_vehicle_the_same_steps(order_seed):
+    _, reference, ref_acks = run_agent(order_seed=100)
+    agent, seen, acks = run_agent(order_seed)
+    assert seen == reference
+    assert [a.step for a in acks] == list(range(1, 11)) == [a.step for a in ref_acks]
     assert seen[0][0] == "SenseEvent" and seen[1][0] == "Start"  # the compass, then power on
-    assert agent.drops == {"rx_misaddressed": 1, "sense_invalid": 1}
-    assert agent.received == 22
+
+
+def test_bad_and_misaddressed_messages_are_dropped_and_counted():
+    agent, seen, acks = run_agent(order_seed=5, junk=True)
+    _, reference, _ = run_agent(order_seed=5)
+    assert agent.host.drops == {"rx_misaddressed": 1, "sense_invalid": 1}
+    assert seen == reference and len(acks) == 10  # the counts of the Steps still hold
