@@ -227,14 +227,15 @@ class InprocRun:
         while self._faults and self._faults[0].at_s <= t + 1e-9:
             f = self._faults.pop(0)
             a = self.adapters.get(int(f.vehicle))
-            if a is None:
-                continue
+            if a is None or not a.alive and f.kind != "restart":
+                continue  # (as the world process: a dead vehicle can only be restarted)
             if f.kind in ("kill", "restart"):
-                self._kill(a)
+                if a.alive:
+                    self._kill(a)
                 if f.kind == "restart":  # a new process: a fresh Vehicle, powered on anew
                     self.adapters[a.vid] = Adapter(a.vid, self.s, self.run_name)
                     self.state.liveliness(keys.alive(self.run_name, f"agent/{a.vid}"), True)
-            elif f.kind == "pause" and a.alive:  # SIGSTOP: its steps wait, its timers wait
+            elif f.kind == "pause":  # SIGSTOP: its steps wait, its timers wait
                 a.paused_until = t + float(f.duration_s or 0.0)
                 self._paused.add(a.vid)
             rec = {"t": t, "kind": f.kind, "vehicle": int(f.vehicle)}

@@ -103,6 +103,17 @@ class Barrier:
         (p.cmds if kind == "cmd" else p.txs).append(payload)
         self._settle_acks(p)
 
+    def expects(self, vid: int, kind: str, seq: int) -> bool:
+        """Is ``seq`` the next Cmd / Tx number of ``vid``'s incarnation (1, 2, ...)?  A dead
+        one's are taken (and ignored) by :meth:`output`."""
+        p = self.peers.get(vid)
+        if p is None:
+            return False
+        if p.state in (DEAD, RESTARTING):
+            return True
+        taken, have = (p.cmds_taken, p.cmds) if kind == "cmd" else (p.txs_taken, p.txs)
+        return seq == taken + len(have) + 1
+
     def ack(self, vid: int, ack: wire.Ack, world_step: int) -> list[wire.Step]:
         """An Ack arrived; returns a late ``Step`` if a timer it reports is already due."""
         p = self.peers.get(vid)

@@ -196,6 +196,7 @@ class Loop:
         self.restarting: dict[int, bool] = {}  # vid -> its old token has gone
         self.limits = Limits()
         self.stalled: list[dict] = []
+        self.foreign: dict[str, int] = defaultdict(int)
         self.recorded: int | None = None  # world messages the recorder has (None: none)
         self.drops: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
         self.received: dict[str, int] = defaultdict(int)
@@ -246,11 +247,25 @@ class Loop:
                 continue
             if kind == keys.SYNC_KIND_OUT:
                 self._ack(parsed[0], data)
-            elif int(parsed[0]) in self.barrier.peers:
-                self.barrier.output(int(parsed[0]), kind, data)
             else:
-                self.drops[kind]["invalid"] += 1
+                self._output(int(parsed[0]), kind, data)
         return len(got)
+
+    def _output(self, vid: int, kind: str, data: bytes) -> None:
+        """A Cmd / Tx: one that does not decode goes to the world at once (which drops and
+        counts it, as ever); a valid one waits in the barrier for its step if it is the
+        next of its vehicle's numbering; anything else on its key is not from the vehicle's
+        process (a fuzzer's packet): counted as foreign, and it takes effect at once."""
+        try:
+            msg = wire.decode_from(data, wire.Cmd if kind == "cmd" else wire.Tx, vid)
+        except wire.WireError:
+            self.world.handle(vid, kind, data)
+            return
+        if not self.barrier.expects(vid, kind, msg.seq):
+            self.foreign[kind] += 1  # not its vehicle's process (a fuzzer, a replay)
+            self.world.handle(vid, kind, data)
+            return
+        self.barrier.output(vid, kind, data)
 
     def _ack(self, vid: int, data: bytes) -> None:
         try:
@@ -311,9 +326,12 @@ class Loop:
             if p.state == barrier.SYNC and (p.unacked or p.acks):
                 return False
             self.sched.pop(0)
-            if p.state == barrier.DEAD:
+            if p.state == barrier.DEAD and f.kind == "restart":  # a dead one comes back
+                self.barrier.set_state(vid, barrier.RESTARTING)
+                self.restarting[vid] = True  # its old token is gone already
+            elif p.state == barrier.DEAD:
                 continue
-            if f.kind in ("kill", "restart"):
+            elif f.kind in ("kill", "restart"):
                 self.barrier.set_state(vid, barrier.DEAD if f.kind == "kill"
                                        else barrier.RESTARTING)
                 self.world.link_lost(vid)
@@ -497,6 +515,7 @@ class Loop:
             "ctl_faults": self.faults,
             "sync": {"limits_s": self.limits.totals(), "limited_by": self.limits.top(),
                      "stalled": self.stalled, "ignored": self.barrier.ignored,
+                     "foreign": dict(self.foreign),
                      "reaction_steps": self.barrier.r},
         })
         return rep

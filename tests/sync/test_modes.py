@@ -1,0 +1,83 @@
+"""With processes, a run gives the in-process result: at any speed and under load.
+
+The world waits for its slowest vehicle (docs/sync.md), so the same scenario and seed
+give the same ``summary.json`` with real processes as in-process, apart from the keys that
+name the mode or depend on the wall clock (``DIFFER``); at ``--rtf 5``, ``50`` and ``max``;
+and with two busy loops on the two cores.  Real ``shoal run`` processes."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+
+import pytest
+from shoal.launch.summary import without_wall_clock
+
+SHOAL = (sys.executable, "-m", "shoal.launch.cli")
+#: what is allowed to differ between the modes: the mode itself and the rtf asked for
+DIFFER = ("mode", "rtf_target", "scenario.run.rtf")
+
+
+def run(tmp_path, name, scenario, seed, *extra):
+    out = tmp_path / name
+    r = subprocess.run([*SHOAL, "run", scenario, "--seed", str(seed), "--out", str(out),
+                        "--progress", "never", *extra], capture_output=True, text=True,
+                       timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return json.loads((out / "summary.json").read_text())
+
+
+def comparable(summary: dict) -> dict:
+    out = without_wall_clock(summary)
+    for key in DIFFER:
+        *path, last = key.split(".")
+        node = out
+        for p in path:
+            node = node[p]
+        node.pop(last, None)
+    return out
+
+
+def first_difference(a, b, path=""):
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b), key=str):
+            d = first_difference(a.get(k), b.get(k), f"{path}.{k}")
+            if d:
+                return d
+        return None
+    return None if a == b else f"{path}: {str(a)[:200]} != {str(b)[:200]}"
+
+
+@pytest.mark.system
+@pytest.mark.parametrize("scenario,seed", [("paper-blender-6", 2), ("paper-matlab-10", 1),
+                                           ("paper-matlab-10", 3), ("reef-10", 1)])
+def test_processes_give_the_in_process_summary(tmp_path, scenario, seed):
+    ip = run(tmp_path, "inproc", scenario, seed, "--inproc")
+    mp = run(tmp_path, "proc", scenario, seed, "--rtf", "max")
+    assert ip["converged"] and mp["converged"]
+    assert first_difference(comparable(ip), comparable(mp)) is None
+    rec = mp["recorder"]["tail"]
+    assert rec["rx_recorded"] == rec["rx_published"]  # the record lost nothing
+
+
+def hog():
+    """A busy loop on a core (killed by the caller)."""
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"],
+                            start_new_session=True)
+
+
+@pytest.mark.system
+def test_the_result_does_not_depend_on_the_speed_or_the_load(tmp_path):
+    ref = comparable(run(tmp_path, "inproc", "paper-blender-6", 1, "--inproc"))
+    for rtf in ("5", "50", "max"):
+        got = comparable(run(tmp_path, f"rtf-{rtf}", "paper-blender-6", 1, "--rtf", rtf))
+        assert first_difference(ref, got) is None, f"--rtf {rtf}"
+    hogs = [hog(), hog()]
+    try:
+        got = comparable(run(tmp_path, "hogged", "paper-blender-6", 1, "--rtf", "max"))
+    finally:
+        for h in hogs:
+            os.killpg(h.pid, signal.SIGKILL)
+            h.wait()
+    assert first_difference(ref, got) is None, "with two busy loops"
