@@ -25,14 +25,16 @@ def format_phases(counts: dict[str, int]) -> str:
 
 
 def format_line(t: float, rtf: float | None, counts: dict[str, int], err: tuple | None,
-                count: int) -> str:
+                count: int, limit: str = "") -> str:
+    """``limit``: what held the world back lately (``Clock.limit``, docs/sync.md)."""
     rtf_s = f"{rtf:5.1f}x" if rtf is not None else "   - x"
     if err is None or err[0] is None:
         err_s = "err -"
     else:
         err_s = f"err d {100 * err[0]:.0f}% phi {100 * err[1]:.0f}%"
     seen = sum(counts.values())
-    return f"t={t:8.1f} s  rtf {rtf_s}  [{seen}/{count}] {format_phases(counts)}  {err_s}"
+    lim = f" ({limit})" if limit else ""
+    return f"t={t:8.1f} s  rtf {rtf_s}{lim}  [{seen}/{count}] {format_phases(counts)}  {err_s}"
 
 
 class Progress:

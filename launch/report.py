@@ -31,6 +31,17 @@ def _sec(x) -> str:
     return "-" if x is None else f"{x:.1f} s"
 
 
+def _limited_by(summary: dict) -> str:
+    """" (limited by vehicles: vehicle 3)" from world.json's barrier figures (docs/sync.md)."""
+    sync = (summary.get("world") or {}).get("sync") or {}
+    top = sync.get("limited_by")
+    if not top:
+        return ""
+    waits = {k: v for k, v in (sync.get("limits_s") or {}).items() if k.startswith("vehicle")}
+    most = f": {max(waits, key=waits.get)} most" if top == "vehicles" and waits else ""
+    return f" (limited by {top}{most})"
+
+
 def table(summary: dict) -> str:
     """The paper's Table 1 for one run (plus t_lb and the ratio)."""
     m = summary.get("metrics", {})
@@ -48,7 +59,7 @@ def table(summary: dict) -> str:
         ("distance total / longest", f"{m.get('distance_total_m', 0):.1f} m / "
                                      f"{m.get('distance_longest_m', 0):.1f} m"),
         ("rtf achieved", "-" if summary.get("rtf_achieved") is None
-         else f"{summary['rtf_achieved']:.1f}x"),
+         else f"{summary['rtf_achieved']:.1f}x" + _limited_by(summary)),
         ("wall", _sec(summary.get("wall_s"))),
     ]
     w = max(len(r[0]) for r in rows)

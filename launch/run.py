@@ -447,7 +447,8 @@ class Launch:
         except Exception:  # a half-formed plan mid-run must never stop the run
             err = None
         return format_line(self.state.t, self.progress.rtf(wall, self.state.t),
-                           dict(self.state.phase_counts()), err, self.s.swarm.count)
+                           dict(self.state.phase_counts()), err, self.s.swarm.count,
+                           limit=self.state.clock_limit)
 
     def stop_all(self) -> None:
         """Ctl(stop), then SIGTERM agents, world, router; drain what they send on the way."""

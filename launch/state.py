@@ -47,6 +47,7 @@ class RunState:
         self.count = count
         self.t = 0.0
         self.clock_rtf = 0.0
+        self.clock_limit = ""  # what the world says held it back (Clock.limit)
         self.steps = 0
         self.vehicles: dict[int, VehicleLog] = {}
         #: truth track per vehicle, flat ``t, x, y, heading`` doubles, >= track_dt apart
@@ -79,7 +80,7 @@ class RunState:
             return
         if isinstance(msg, wire.Clock):
             self.t = max(self.t, msg.t)
-            self.clock_rtf, self.steps = msg.rtf, msg.step
+            self.clock_rtf, self.steps, self.clock_limit = msg.rtf, msg.step, msg.limit
         elif isinstance(msg, wire.Truth):
             self._truth(msg)
         elif isinstance(msg, wire.Status):

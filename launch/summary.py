@@ -37,7 +37,7 @@ SUMMARY_VERSION = 1
 #: on the scenario and seed: everything else of an in-process run is reproducible bit for
 #: bit (docs/scaling.md); :func:`without_wall_clock` drops them
 WALL_CLOCK_KEYS = ("wall_s", "rtf_achieved", "reaction_lag_ms", "processes", "cpu_s",
-                   "world.wall_s", "world.rtf_achieved")
+                   "world.wall_s", "world.rtf_achieved", "world.sync")
 
 
 def _pose_list(p) -> list[float]:
@@ -263,7 +263,7 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
     }
     if world_report is not None:
         out["world"] = {k: world_report[k] for k in ("rtf_achieved", "wall_s", "sim_s", "stop_reason", "drops",
-                                                  "max_hull_contact_speed", "camera", "accepted")
+                                                  "max_hull_contact_speed", "camera", "accepted", "sync")
                         if k in world_report}
     if extra:
         out.update(extra)

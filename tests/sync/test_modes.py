@@ -10,6 +10,7 @@ import os
 import signal
 import subprocess
 import sys
+import time
 
 import pytest
 from shoal.launch.summary import without_wall_clock
@@ -81,3 +82,42 @@ def test_the_result_does_not_depend_on_the_speed_or_the_load(tmp_path):
             os.killpg(h.pid, signal.SIGKILL)
             h.wait()
     assert first_difference(ref, got) is None, "with two busy loops"
+
+
+@pytest.mark.system
+def test_process_faults_keep_their_meaning_and_their_result(tmp_path):
+    """kill, pause and restart are scheduled by the world at their exact step, so a run
+    with them gives the in-process summary too."""
+    faults = ["--fault", "kill:3@40", "--fault", "pause:2:10@30", "--fault", "restart:5@50"]
+    ip = run(tmp_path, "inproc", "paper-blender-6", 1, "--inproc", *faults)
+    mp = run(tmp_path, "proc", "paper-blender-6", 1, "--rtf", "max", *faults)
+    assert ip["converged"] and ip["members"] == [1, 2, 4, 5, 6]
+    assert first_difference(comparable(ip), comparable(mp)) is None
+    sent = {p["name"]: p.get("signals_sent", []) for p in mp["processes"]}
+    assert sent["agent-2"][:2] == ["SIGSTOP", "SIGCONT"]
+
+
+@pytest.mark.system
+def test_a_hung_vehicle_is_declared_stalled_and_the_swarm_goes_on(tmp_path):
+    """SIGSTOP without a pause fault: after run.stall_grace_s of wall time the world goes
+    on without it (shown, counted), instead of hanging the swarm."""
+    out = tmp_path / "hang"
+    p = subprocess.Popen([*SHOAL, "run", "paper-blender-6", "--out", str(out), "--progress",
+                          "never", "--rtf", "10", "--set", "run.stall_grace_s=1.0"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    pids = out / "pids.json"
+    deadline = time.monotonic() + 60
+    while not pids.exists() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    time.sleep(2.0)  # the clock runs
+    victim = next(x["pid"] for x in json.loads(pids.read_text()) if x["name"] == "agent-4")
+    os.kill(victim, signal.SIGSTOP)
+    time.sleep(4.0)
+    os.kill(victim, signal.SIGCONT)
+    _, stderr = p.communicate(timeout=400)
+    s = json.loads((out / "summary.json").read_text())
+    stalled = s["world"]["sync"]["stalled"]
+    assert [x["vehicle"] for x in stalled] == [4], stderr[-2000:]
+    assert 1.0 <= stalled[0]["waited_s"] < 3.0
+    assert "vehicle 4 stalled" in (out / "logs" / "world.err").read_text()
+    assert s["world"]["sim_s"] > stalled[0]["t"]  # the world went on
