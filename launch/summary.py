@@ -187,7 +187,9 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
     tracks = {VehicleId(v): state.track_array(v)[:, 1:3] for v in state.tracks}
     dist = {int(k): float(d) for k, d in metrics.distances_travelled(tracks).items()} \
         if tracks else {}
-    t_end = state.t
+    # the world's own last time (world.json): the last Clock seen may be up to 1 / truth_hz
+    # earlier, and how much earlier depends on when the run stopped (docs/sync.md)
+    t_end = max(state.t, float((world_report or {}).get("sim_s") or 0.0))
     durations = state.phase_durations(t_end)
     try:
         t_lb, lb_parts = lower_bound(s, initial)

@@ -55,6 +55,13 @@ class Peer:
     held: list = field(default_factory=list)  # (key, msg) held while paused
     waited: float = 0.0        # wall seconds it has kept the world waiting, in a row
 
+    def taken(self, kind: str) -> None:
+        """One Cmd / Tx of it took effect on arrival (it is not waited for)."""
+        if kind == "cmd":
+            self.cmds_taken += 1
+        else:
+            self.txs_taken += 1
+
 
 class Barrier:
     """Every peer, the outputs waiting for their step, the completion view."""
@@ -132,13 +139,19 @@ class Barrier:
         while p.acks:
             a = p.acks[0]
             nc, nt = a.cmds - p.cmds_taken, a.txs - p.txs_taken
-            if nc > len(p.cmds) or nt > len(p.txs):
+            if p.state != STALLED and (nc > len(p.cmds) or nt > len(p.txs)):
                 return
             p.acks.popleft()
+            if p.state == STALLED:  # what it sent took effect on arrival
+                p.status = a.status or p.status
+                p.acked = max(p.acked, a.step)
+                p.unacked.clear()
+                p.timer_step = None if a.timer is None else step_of(a.timer, self.dt)
+                continue
             cmds, p.cmds = p.cmds[:nc], p.cmds[nc:]
             txs, p.txs = p.txs[:nt], p.txs[nt:]
             p.cmds_taken, p.txs_taken = a.cmds, a.txs
-            due = a.step + self.r if p.state == SYNC else 0  # stalled: at the next step
+            due = a.step + self.r
             lst = self.due.setdefault(due, [])
             for kind, items in (("cmd", cmds), ("tx", txs)):
                 for data in items:
@@ -180,6 +193,17 @@ class Barrier:
     # ------------------------------------------------------------------ faults
     def set_state(self, vid: int, state: str) -> None:
         p = self.peers[vid]
+        if state == STALLED:  # what it sent before is not waited for either
+            p.state = state
+            self._settle_acks(p)
+            for kind, items in (("cmd", p.cmds), ("tx", p.txs)):
+                lst = self.due.setdefault(0, [])
+                for data in items:
+                    self.order += 1
+                    lst.append((vid, self.order, kind, data))
+                    p.taken(kind)
+            p.cmds, p.txs = [], []
+            return
         p.state = state
         if state in (DEAD, RESTARTING):  # what it sent that has not taken effect is lost
             for step in list(self.due):

@@ -190,6 +190,9 @@ class Loop:
         self.pacer: Pacer | None = None
         self.barrier = barrier.Barrier(world.ids, scenario.world.dt,
                                        sc.reaction_steps(scenario))
+        if scenario.run.sync == "none":  # nobody is waited for (docs/sync.md)
+            for vid in self.barrier.peers:
+                self.barrier.set_state(vid, barrier.STALLED)
         self.sched = sorted((f for f in scenario.faults if f.kind in barrier.PROCESS_FAULTS),
                             key=lambda f: f.at_s)
         self.paused_until: dict[int, float] = {}
@@ -261,11 +264,15 @@ class Loop:
         except wire.WireError:
             self.world.handle(vid, kind, data)
             return
-        if not self.barrier.expects(vid, kind, msg.seq):
+        peer = self.barrier.peers.get(vid)
+        if peer is not None and peer.state == barrier.STALLED:  # not waited for: at once
+            self.world.handle(vid, kind, data)
+            peer.taken(kind)
+        elif not self.barrier.expects(vid, kind, msg.seq):
             self.foreign[kind] += 1  # not its vehicle's process (a fuzzer, a replay)
             self.world.handle(vid, kind, data)
-            return
-        self.barrier.output(vid, kind, data)
+        else:
+            self.barrier.output(vid, kind, data)
 
     def _ack(self, vid: int, data: bytes) -> None:
         try:

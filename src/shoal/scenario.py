@@ -124,6 +124,9 @@ class Run(_S):
     #: wall seconds a vehicle may keep the world waiting before it is declared stalled and
     #: the world goes on without it (docs/sync.md)
     stall_grace_s: Pos = 10.0
+    #: "barrier": the world waits for its slowest vehicle (docs/sync.md); "none": it waits
+    #: for nobody, paced by the wall clock alone (results then depend on the machine)
+    sync: Literal["barrier", "none"] = "barrier"
 
 
 class World(_S):

@@ -84,7 +84,7 @@ def test_a_rogue_with_vehicle_5s_credentials_is_denied_everything(tmp_path):
     assert launcher.returncode == 0, stderr[-2000:]
     s = json.loads((out / "summary.json").read_text())
     assert s["converged"] and s["members"] == list(range(1, N + 1)) and s["epoch"] == 0
-    assert s["world"]["stop_reason"] == "ctl"
+    assert s["world"]["stop_reason"] == "complete"  # by itself: the rogue's Ctl(stop) was denied
     assert_safe_and_accounted(s)
     stops, forged = 0, 0
     for _topic, m, _, _ in recorder.read(out / "run.mcap"):

@@ -185,7 +185,8 @@ def test_six_vehicles_over_veth_links_then_one_link_cut(tmp_path):
         local = "tcp/127.0.0.1:7447"
         procs.start("world", net.w, [*SHOAL, "world", "--scenario", str(scen), "--run", RUN,
                                      "--connect", local, "--user", "world",
-                                     f"--password={creds['world']}", "--out", str(tmp_path)])
+                                     f"--password={creds['world']}", "--out", str(tmp_path),
+                                     "--no-auto-stop"])  # the monitor ends the run
         mon = procs.start("monitor", net.w, [sys.executable, str(MONITOR), "--run", RUN,
                                              "--count", str(N), "--connect", local,
                                              f"--password={creds['launcher']}"],

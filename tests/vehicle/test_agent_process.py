@@ -50,13 +50,20 @@ class StubWorld:
         self.alive = session.liveliness().declare_subscriber(
             keys.alive(RUN, f"agent/{VID}"), fifo(100), history=True)
         self.sense = session.declare_publisher(keys.agent(RUN, VID, "sense"))
+        self.step_pub = session.declare_publisher(keys.sync(RUN, VID, keys.SYNC_KIND_IN))
         self.t, self.ap = 0.0, wire.Autopilot(seq=0, state="idle")
+        self.n_sense = self.step = 0  # the barrier's counts (docs/sync.md)
         self.seen: dict[str, list] = {}
         self.token_seen = False
 
     def put_sense(self, frame=None):
+        """A Sense and the Step mark that hands it over (one world step each)."""
         self.sense.put(wire.encode(wire.Sense(dst=VID, t=self.t, compass_deg=0.0,
                                               autopilot=self.ap, frame=frame)))
+        self.n_sense += 1
+        self.step += 1
+        self.step_pub.put(wire.encode(wire.Step(dst=VID, step=self.step, t=self.t,
+                                                senses=self.n_sense, rxs=0)))
 
     def pump(self):
         while (s := self.alive.try_recv()) is not None:
@@ -129,7 +136,8 @@ def test_agent_publishes_only_its_own_keys_and_exits_0_on_sigterm(scenario_file)
             assert last[-1].counters.get("adapter_drop_sense_misaddressed", 0) >= 1
             assert all(s.lag_ms >= 0 for s in w.statuses())
             mine = {keys.agent(RUN, VID, k) for k in keys.AGENT_KINDS_OUT}
-            ours = {keys.agent(RUN, VID, "sense")}
+            mine.add(keys.sync(RUN, VID, keys.SYNC_KIND_OUT))
+            ours = {keys.agent(RUN, VID, "sense"), keys.sync(RUN, VID, keys.SYNC_KIND_IN)}
             assert set(w.seen) - ours <= mine
     finally:
         if proc is not None and proc.poll() is None:

@@ -37,7 +37,7 @@ class StandIn:
 
     def __init__(self, scenario, run):
         self.s, self.run, self.t, self.steps = scenario, run, 0.0, 0
-        ids = vehicle_ids(scenario.swarm.count)
+        ids = self.ids = vehicle_ids(scenario.swarm.count)
         self.pos = {i: (p[0], p[1]) for i, p in zip(ids, scenario.swarm.positions, strict=True)}
         self.channel = AcousticChannel(scenario.channel, rng.stream(scenario.seed, "channel"), ids)
         self.drops = defaultdict(Counter)
@@ -98,6 +98,7 @@ positions = [[0.0, 0.0, 0.0], [3.0, 0.0, 90.0], [0.0, 3.0, 180.0]]
 [run]
 rtf = {rtf}
 max_sim_s = {max_sim_s}
+sync = "none"
 [channel]
 loss = 0.3
 bitrate_bps = 4000.0
