@@ -176,6 +176,19 @@ def settle_time(s: sc.Scenario) -> float:
     return sc.settle_time(s)
 
 
+def healed_at(s: sc.Scenario, state) -> float:
+    """When the faults healed for the liveness budget: the last heal, or a restarted
+    vehicle's first report after its restart if later (its new process powers on then).
+    From the record alone, so both modes give the same figure (docs/sync.md)."""
+    ups = []
+    for f in s.faults:
+        if f.kind == "restart":
+            log = state.vehicles.get(int(f.vehicle))
+            first = [t for t, _, _ in (log.timeline if log else ()) if t >= f.at_s]
+            ups += first[:1]
+    return max([settle_time(s), *ups])
+
+
 def describe(f: sc.Fault) -> str:
     d = {k: v for k, v in msgspec.to_builtins(f).items() if v not in (None, False)}
     at = d.pop("at_s")
@@ -229,7 +242,6 @@ class Injector:
     paused: set[int] = field(default_factory=set)
     restarted_at: dict[int, float] = field(default_factory=dict)
     killed: set[int] = field(default_factory=set)
-    up_at: dict[int, float] = field(default_factory=dict)
 
     def __post_init__(self):
         self.steps = process_steps(self.launch.s)
@@ -253,9 +265,6 @@ class Injector:
             if step is not None:
                 step.done = True
                 self._apply(step, float(ev.t))
-        for v in self.restarted_at:
-            if v not in self.up_at and self._reporting(v, self.launch.state):
-                self.up_at[v] = t
 
     def _reporting(self, v: int, state) -> bool:
         """The restarted vehicle's new incarnation is up and has reported."""
@@ -313,10 +322,8 @@ class Injector:
         return all(self._reporting(v, state) for v in self.restarted_at)
 
     def heal_time(self) -> float:
-        """When the faults healed for the liveness budget: the last heal, or a restarted
-        process's first report if later (its start-up takes wall time: ~1.5 s, i.e. ~75 s
-        of sim time at rtf 50, which is the machine's, not the protocol's)."""
-        return max([self.settle_t, *self.up_at.values()])
+        """When the faults healed for the liveness budget (:func:`healed_at`)."""
+        return healed_at(self.launch.s, self.launch.state)
 
     def resume_all(self) -> None:
         """Before shutdown: a stopped process cannot handle SIGTERM."""

@@ -224,6 +224,8 @@ class InprocRun:
                 (senses, rxs), a.held = a.held, ([], [])
                 if a.alive:
                     self._deliver(a, step, senses, rxs)
+                    self._bus(keys.world(self.run_name, "event"),
+                              wire.Event(t=t, kind="resume", detail={"vehicle": vid}))
         while self._faults and self._faults[0].at_s <= t + 1e-9:
             f = self._faults.pop(0)
             a = self.adapters.get(int(f.vehicle))
@@ -416,10 +418,12 @@ def execute(args, s: sc.Scenario, out: Path, run: str) -> int:
             if r.recorder else None,
             reaction_lag_ms=r.lag_stats(), mode="inproc")
         from . import safety  # the same checks of the recording as a multi-process run
+        from .faults import healed_at
 
         summary.update(safety.evaluate(s, out / "run.mcap", world_report,
                                        t_complete=r.world.t if converged else None,
-                                       budget_s=getattr(args, "liveness_budget", None)))
+                                       budget_s=getattr(args, "liveness_budget", None),
+                                       t_heal=healed_at(s, r.state)))
         sm.write(out / "summary.json", summary)
         report.render_trajectories(summary, r.state, out / "trajectories.png")
         print(report.table(summary))

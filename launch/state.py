@@ -158,7 +158,7 @@ class RunState:
 
     def plan_of_epoch(self, epoch: int) -> dict[int, wire.Status]:
         """The latest status of every vehicle that reports ``epoch`` with a slot."""
-        return {vid: v.latest for vid, v in self.vehicles.items()
+        return {vid: v.latest for vid, v in sorted(self.vehicles.items())
                 if v.latest is not None and v.latest.epoch == epoch and v.latest.ord is not None
                 and v.latest.slot is not None}
 
@@ -180,7 +180,8 @@ class RunState:
     def phase_durations(self, t_end: float) -> dict[int, dict[str, float]]:
         """Sim seconds each vehicle spent in each phase, up to ``t_end``."""
         out: dict[int, dict[str, float]] = {}
-        for vid, v in self.vehicles.items():
+        for vid, v in sorted(self.vehicles.items()):  # in id order: the same sums in any
+            # order of arrival (multi-process runs learn of the vehicles in wall order)
             acc: Counter = Counter()
             for (t0, phase, _), nxt in zip(v.timeline, v.timeline[1:] + [(t_end, "", 0)],
                                            strict=True):
