@@ -30,7 +30,7 @@ from types import SimpleNamespace
 from shoal import keys, wire, zconf
 from shoal import scenario as sc
 
-from . import faults, scenarios
+from . import credentials, faults, scenarios
 from .progress import Progress, format_line
 from .signals import Interrupt
 from .state import RunState
@@ -59,6 +59,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="router TCP port on 127.0.0.1 (default: a free port)")
     p.add_argument("--no-acl", action="store_true",
                    help="run the router without authentication and access control")
+    p.add_argument("--tls", action="store_true",
+                   help="encrypted links: a per-run CA, the router on tls/, every client "
+                        "checks its certificate (docs/multihost.md)")
+    p.add_argument("--keep-auth", action="store_true",
+                   help="keep DIR/auth (passwords, TLS key) after the run (default: removed)")
     p.add_argument("--ready-timeout", type=float, default=None, metavar="S",
                    help="seconds to wait for each stage to come up (default 20 + 0.5 s/vehicle)")
     p.add_argument("--stagger", type=float, default=0.05, metavar="S",
@@ -95,21 +100,17 @@ def _shoal(*argv: str) -> tuple[str, ...]:
     return (sys.executable, "-m", "shoal.launch.cli", *argv)
 
 
-def _auth(user: str, creds: dict[str, str] | None) -> tuple[str, ...]:
-    if creds is None:
-        return ()
-    # "--password=P": a random password may begin with "-", which argparse would take
-    # for an option if it were a separate argument
-    return ("--user", user, f"--password={creds.get(user, SECRET)}")
-
-
 def plan(s: sc.Scenario, out: Path, port: int, run: str,
-         creds: dict[str, str] | None, camera_video=()) -> list[ProcSpec]:
+         creds: dict[str, str] | None, camera_video=(), tls: bool = False) -> list[ProcSpec]:
     """Every process of the run with its command line (``creds`` None: no access control;
-    ``camera_video``: vehicle ids whose camera video the world writes)."""
-    endpoint = f"tcp/127.0.0.1:{port}"
+    ``camera_video``: vehicle ids whose camera video the world writes).  Credentials go
+    by file (:mod:`.credentials`): no command line holds a password."""
+    endpoint = credentials.endpoint(port, tls)
     scen = str(out / "scenario.json")
-    auth = ("--auth-dir", str(out / "auth")) if creds is not None else ("--no-auth",)
+    auth = credentials.router_args(out, creds is not None, tls)
+
+    def _auth(user: str, creds) -> tuple[str, ...]:
+        return credentials.client_args(out, user, creds is not None, tls)
     specs = [ProcSpec("router", _shoal("router", "--listen", endpoint, "--run", run,
                                        "--count", str(s.swarm.count), *auth)),
              ProcSpec("world", _shoal("world", "--scenario", scen, "--run", run,
@@ -140,10 +141,10 @@ def redact(argv) -> list[str]:
 
 
 def format_plan(s: sc.Scenario, specs: list[ProcSpec], out: Path, run: str, port: int,
-                acl: bool) -> str:
+                acl: bool, tls: bool = False) -> str:
     lines = [f"scenario {s.name} (seed {s.seed}, {s.swarm.count} vehicles, rtf {s.run.rtf:g}, "
              f"max_sim_s {s.run.max_sim_s:g}), run '{run}', out {out}, "
-             f"router tcp/127.0.0.1:{port}, access control {'on' if acl else 'off'}"]
+             f"router {credentials.endpoint(port, tls)}, access control {'on' if acl else 'off'}"]
     for spec in specs:
         lines.append(f"{spec.name}: {' '.join(redact(spec.argv))}")
     lines.append(f"recorder (in the launcher, user launcher): subscribe {keys.everything(run)} "
@@ -190,7 +191,8 @@ class Launch:
                  creds: dict[str, str] | None):
         self.args, self.s, self.out, self.port, self.run = args, s, out, port, run
         self.acl = creds is not None
-        self.endpoint = f"tcp/127.0.0.1:{port}"
+        self.tls = bool(getattr(args, "tls", False))
+        self.endpoint = credentials.endpoint(port, self.tls)
         self.state = RunState(run, s.swarm.count)
         self.sup = Supervisor(out / "logs", env=child_env(),
                               secrets=tuple(creds.values()) if creds else ())
@@ -226,7 +228,8 @@ class Launch:
         ns = SimpleNamespace(mode="client", connect=[self.endpoint], listen=None, config=None,
                              user="launcher" if creds else None,
                              password=creds["launcher"] if creds else None,
-                             connect_timeout_ms=5000)
+                             tls_root_ca=str(credentials.auth_dir(self.out) / "ca.crt")
+                             if self.tls else None, connect_timeout_ms=5000)
         self.session = zenoh.open(zconf.build(zenoh.Config, ns))
         self.recorder = Recorder(self.out / "run.mcap", {
             "run": self.run, "scenario": self.s.name, "seed": self.s.seed})
@@ -543,7 +546,6 @@ def finish(launch: Launch, wall0: float, converged: bool) -> dict | None:
 
 
 def execute(args, s: sc.Scenario, out: Path, hooks=(), holds=(), on_launch=None) -> int:
-    from shoal.world import acl
 
     wall0 = time.monotonic()
     port = args.port or free_port()
@@ -554,11 +556,9 @@ def execute(args, s: sc.Scenario, out: Path, hooks=(), holds=(), on_launch=None)
     for stale in out.glob("camera-*.mp4"):
         stale.unlink(missing_ok=True)
     scenarios.write_resolved(out, s)
-    creds = None
-    if not args.no_acl:
-        creds = acl.make_credentials(s.swarm.count)
-        acl.write_auth_dir(out / "auth", creds)
-    specs = plan(s, out, port, run, creds, camera_videos(args))
+    tls = bool(getattr(args, "tls", False))
+    creds = None if args.no_acl else credentials.prepare(out, run, s.swarm.count, tls)
+    specs = plan(s, out, port, run, creds, camera_videos(args), tls)
     launch = Launch(args, s, out, port, run, creds)
     launch.hooks, launch.holds = list(hooks), list(holds)
     if on_launch is not None:
@@ -580,6 +580,7 @@ def execute(args, s: sc.Scenario, out: Path, hooks=(), holds=(), on_launch=None)
         finally:
             launch.progress.close()
             launch.stop_all()
+            credentials.remove(out, getattr(args, "keep_auth", False))
     converged = launch.end_reason == "formation complete"  # decided while everyone was live
     summary = None
     try:
@@ -638,11 +639,16 @@ def main(args) -> int:
         from . import inproc
 
         return inproc.execute(args, s, out, run_name(s))
+    tls = bool(getattr(args, "tls", False))
+    if tls and args.no_acl:
+        print("error: --tls needs access control (the router's key lives in DIR/auth): "
+              "drop --no-acl", file=sys.stderr)
+        return EXIT_INPUT
     if args.dry_run:
         port = args.port or free_port()
         creds = None if args.no_acl else {}
-        print(format_plan(s, plan(s, out, port, run_name(s), creds, camera_videos(args)), out,
-                          run_name(s), port,
-                          acl=not args.no_acl))
+        print(format_plan(s, plan(s, out, port, run_name(s), creds, camera_videos(args), tls),
+                          out, run_name(s), port,
+                          acl=not args.no_acl, tls=tls))
         return EXIT_OK
     return execute(args, s, out)

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import secrets
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,10 @@ from shoal.ids import vehicle_ids
 
 #: the dictionary file inside an auth dir (``user:password`` lines)
 DICTIONARY = "users.txt"
+#: each user's password alone, ``DIR/<user>.password`` (``--password-file``)
+PASSWORD_SUFFIX = ".password"
+#: with TLS: the run's CA certificate (for clients) and the router's certificate and key
+CA_CERT, ROUTER_CERT, ROUTER_KEY = "ca.crt", "router.crt", "router.key"
 WORLD, LAUNCHER = "world", "launcher"
 #: every message kind of zenoh 1.x ACL
 ALL_MESSAGES = ("put", "delete", "declare_subscriber", "query", "reply", "declare_queryable",
@@ -45,19 +50,53 @@ def make_credentials(count: int) -> dict[str, str]:
     return {u: "k" + secrets.token_urlsafe(18) for u in users}
 
 
-def write_auth_dir(directory: str | os.PathLike, creds: dict[str, str]) -> Path:
-    """Write the router's dictionary file (mode 0600) in ``directory``; return its path."""
-    for user, pw in creds.items():
-        if not user or any(c in user + pw for c in ":\n\r") or not pw:
-            raise ValueError(f"user {user!r}: names and passwords may not contain ':' or newlines")
+def make_private_dir(directory: str | os.PathLike) -> Path:
+    """``directory`` as a directory only its owner may enter (0700), created with that mode
+    (its parents as usual); an existing one must be ours, and is closed to others before
+    anything is written into it."""
     d = Path(directory)
-    d.mkdir(parents=True, exist_ok=True)
-    path = d / DICTIONARY
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
-    with os.fdopen(fd, "w") as f:
-        f.writelines(f"{u}:{p}\n" for u, p in creds.items())
-    os.chmod(path, 0o600)  # an existing file keeps its old mode through O_CREAT
+    d.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.mkdir(d, 0o700)  # the umask can only take bits away: never wider than 0700
+    except FileExistsError:
+        if not d.is_dir() or d.is_symlink():
+            raise NotADirectoryError(f"{d} exists and is not a directory") from None
+        if d.stat().st_uid != os.geteuid():
+            raise PermissionError(f"{d} belongs to another user") from None
+    os.chmod(d, 0o700)
+    return d
+
+
+def write_secret(path: str | os.PathLike, data: bytes | str) -> Path:
+    """Write a file readable only by its owner (0600 from its creation: a new inode made
+    with ``O_EXCL`` and that mode, never a wider one; a symlink is not followed)."""
+    path = Path(path)
+    path.unlink(missing_ok=True)  # an old file would keep its old mode through O_CREAT
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o600)
+    with os.fdopen(fd, "wb") as f:
+        os.fchmod(f.fileno(), 0o600)  # exactly 0600 whatever the umask took away
+        f.write(data.encode() if isinstance(data, str) else data)
     return path
+
+
+def password_file(directory: str | os.PathLike, user: str) -> Path:
+    """Where :func:`write_auth_dir` puts ``user``'s password (one line, for
+    ``--password-file``)."""
+    return Path(directory) / f"{user}{PASSWORD_SUFFIX}"
+
+
+def write_auth_dir(directory: str | os.PathLike, creds: dict[str, str]) -> Path:
+    """Write the router's dictionary file and one password file per user into
+    ``directory`` (0700; every file 0600, see :func:`write_secret`); return the
+    dictionary's path."""
+    for user, pw in creds.items():
+        if not user or any(c in user + pw for c in ":\n\r") or "/" in user or not pw:
+            raise ValueError(f"user {user!r}: names and passwords may not contain ':' or "
+                             "newlines, names no '/'")
+    d = make_private_dir(directory)
+    for user, pw in creds.items():
+        write_secret(password_file(d, user), pw + "\n")
+    return write_secret(d / DICTIONARY, "".join(f"{u}:{p}\n" for u, p in creds.items()))
 
 
 def read_auth_dir(directory: str | os.PathLike) -> dict[str, str]:
@@ -131,12 +170,13 @@ def access_control(run: str, count: int) -> dict[str, Any]:
 
 
 def router_config(run: str | None, count: int | None, listen: list[str] | str,
-                  auth_dir: str | os.PathLike | None) -> dict[str, Any]:
+                  auth_dir: str | os.PathLike | None, tls: bool = False) -> dict[str, Any]:
     """The router's session settings as ``{json5 path: value}`` (as ``shoal.zconf``).
 
     With ``auth_dir``: user/password authentication against its dictionary file and the
     access control of :func:`access_control` (``run`` and ``count`` required).  Without:
-    an open router (no authentication, everything allowed).
+    an open router (no authentication, everything allowed).  ``tls``: listen with the
+    auth dir's :data:`ROUTER_CERT` and :data:`ROUTER_KEY` (``tls/`` endpoints only).
     """
     listen = [listen] if isinstance(listen, str) else list(listen)
     out: dict[str, Any] = {
@@ -149,9 +189,33 @@ def router_config(run: str | None, count: int | None, listen: list[str] | str,
     if auth_dir is not None:
         if run is None or count is None:
             raise ValueError("access control needs the run name and the vehicle count")
-        dictionary = Path(auth_dir) / DICTIONARY
-        if not dictionary.is_file():
-            raise FileNotFoundError(f"no credentials file {dictionary}")
-        out["transport/auth/usrpwd/dictionary_file"] = str(dictionary.resolve())
+        private_dir(auth_dir)
+        out["transport/auth/usrpwd/dictionary_file"] = str(_secret(auth_dir, DICTIONARY))
         out["access_control"] = access_control(run, count)
+    if tls:
+        if auth_dir is None:
+            raise ValueError("TLS needs the auth dir (its router.crt and router.key)")
+        out["transport/link/tls/listen_certificate"] = str(_secret(auth_dir, ROUTER_CERT))
+        out["transport/link/tls/listen_private_key"] = str(_secret(auth_dir, ROUTER_KEY))
     return out
+
+
+def private_dir(directory: str | os.PathLike) -> Path:
+    """``directory`` if it is a directory nobody but its owner may enter; ValueError (or
+    FileNotFoundError) naming it otherwise: the router refuses credentials others can
+    read rather than use them."""
+    d = Path(directory)
+    if not d.is_dir():
+        raise FileNotFoundError(f"no auth directory {d}")
+    mode = stat.S_IMODE(d.stat().st_mode)
+    if mode & 0o077:
+        raise ValueError(f"auth directory {d}: group or others may access it (mode "
+                         f"{mode:04o}); chmod 700 {d}")
+    return d
+
+
+def _secret(directory: str | os.PathLike, name: str) -> Path:
+    path = Path(directory) / name
+    if not path.is_file():
+        raise FileNotFoundError(f"no {name} in the auth directory: {path}")
+    return path.resolve()

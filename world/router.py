@@ -25,6 +25,7 @@ from shoal.world import acl
 from shoal import zconf
 
 EXIT_USAGE, EXIT_LISTEN = 2, 3
+TLS_ENDPOINT = "tls/127.0.0.1:7447"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -38,6 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                            "enables authentication and per-vehicle access control")
     auth.add_argument("--no-auth", action="store_true",
                       help="an open router: no authentication, no access control")
+    parser.add_argument("--tls", action="store_true",
+                        help=f"encrypted links: listen on tls/ endpoints only, with "
+                             f"{acl.ROUTER_CERT} and {acl.ROUTER_KEY} of --auth-dir (default "
+                             f"--listen {TLS_ENDPOINT})")
 
 
 def _check_endpoint(ep: str) -> str | None:
@@ -53,17 +58,30 @@ def _check_endpoint(ep: str) -> str | None:
 
 def build_config(zenoh_config_cls, args: argparse.Namespace):
     """The router's ``zenoh.Config`` (class passed in) from parsed arguments."""
-    settings = acl.router_config(args.run, args.count, args.listen, args.auth_dir)
+    settings = acl.router_config(args.run, args.count, args.listen, args.auth_dir,
+                                 tls=getattr(args, "tls", False))
     conf = zenoh_config_cls()
     for path, value in settings.items():
         conf.insert_json5(path, json.dumps(value))
     return conf
 
 
+def _check_tls(args: argparse.Namespace) -> str | None:
+    """With ``--tls`` every endpoint is ``tls/`` and there is an auth dir; without it none."""
+    plain = [ep for ep in args.listen if not ep.startswith("tls/")]
+    if args.tls and plain:
+        return f"--tls: endpoint {plain[0]!r} is not tls/ (it would not be encrypted)"
+    if args.tls and args.auth_dir is None:
+        return "--tls needs --auth-dir DIR (its router.crt, router.key and users.txt)"
+    if not args.tls and len(plain) < len(args.listen):
+        return "a tls/ endpoint needs --tls (and the certificate in --auth-dir)"
+    return None
+
+
 def main(args: argparse.Namespace) -> int:
-    args.listen = args.listen or [zconf.DEFAULT_ENDPOINT]
-    for ep in args.listen:
-        problem = _check_endpoint(ep)
+    args.tls = getattr(args, "tls", False)
+    args.listen = args.listen or [TLS_ENDPOINT if args.tls else zconf.DEFAULT_ENDPOINT]
+    for problem in [_check_endpoint(ep) for ep in args.listen] + [_check_tls(args)]:
         if problem:
             print(f"shoal router: {problem}", file=sys.stderr)
             return EXIT_USAGE
@@ -96,7 +114,7 @@ def main(args: argparse.Namespace) -> int:
 
 def spawn(listen: str, *, run: str | None = None, count: int | None = None,
           auth_dir: str | os.PathLike | None = None, timeout: float = 10.0,
-          python: str = sys.executable) -> subprocess.Popen:
+          python: str = sys.executable, tls: bool = False) -> subprocess.Popen:
     """Start ``shoal router`` as a child process and return it once it printed ``router
     ready``.  Raises RuntimeError (with its stderr) if it exits or is not ready in time; the
     child is then already terminated.  The caller terminates it (SIGTERM) when done."""
@@ -105,6 +123,8 @@ def spawn(listen: str, *, run: str | None = None, count: int | None = None,
         cmd += ["--run", str(run), "--count", str(count), "--auth-dir", str(auth_dir)]
     else:
         cmd += ["--no-auth"]
+    if tls:
+        cmd += ["--tls"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     sel = selectors.DefaultSelector()
     sel.register(proc.stdout, selectors.EVENT_READ)

@@ -37,7 +37,9 @@ def test_dry_run_lists_router_world_agents_and_recorder(name, count, tmp_path):
         assert argv[argv.index("--id") + 1] == str(i)
         assert argv[argv.index("--connect") + 1] == ep
         assert argv[argv.index("--user") + 1] == f"vehicle{i}"
-        assert "--password=<secret>" in argv
+        pw_file = argv[argv.index("--password-file") + 1]
+        assert pw_file == str(tmp_path / "r" / "auth" / f"vehicle{i}.password")
+        assert not any(a.startswith("--password=") or a == "--password" for a in argv)
         assert argv[argv.index("--scenario") + 1] == str(tmp_path / "r" / "scenario.json")
     assert "--user world" in procs["world"]
     # a dry run starts nothing and writes nothing
@@ -74,8 +76,9 @@ def test_planned_command_lines_parse(sub, module):
         assert args.command == sub
 
 
-def test_passwords_starting_with_a_dash_survive_the_command_line(tmp_path):
-    """secrets.token_urlsafe may begin with '-': it must still parse as the password."""
+def test_no_password_on_any_planned_command_line(tmp_path):
+    """The planned command lines name each process's password file, never a password (even
+    one starting with '-'), with and without TLS."""
     for module in ("shoal.world.process", "shoal.agents.process"):
         if importlib.util.find_spec(module) is None:
             pytest.skip(f"{module} not built yet")
@@ -83,10 +86,31 @@ def test_passwords_starting_with_a_dash_survive_the_command_line(tmp_path):
 
     s = scenarios.load("paper-blender-6")[0]
     creds = {"world": "-w0rld", "launcher": "-l"} | {f"vehicle{i}": f"--v{i}" for i in range(1, 7)}
-    specs = run.plan(s, tmp_path, 7447, "r-1", creds)
-    for spec in specs[1:]:
-        sub = spec.argv[3]
-        args = cli.build_parser(sub).parse_args(list(spec.argv[3:]))
-        assert args.password == creds[args.user]
-        assert "<secret>" in " ".join(run.redact(spec.argv)) and args.password not in " ".join(
-            run.redact(spec.argv))
+    for tls in (False, True):
+        specs = run.plan(s, tmp_path, 7447, "r-1", creds, tls=tls)
+        for spec in specs[1:]:
+            args = cli.build_parser(spec.argv[3]).parse_args(list(spec.argv[3:]))
+            assert args.password is None
+            assert args.password_file == str(tmp_path / "auth" / f"{args.user}.password")
+            assert (args.tls_root_ca == str(tmp_path / "auth" / "ca.crt")) == tls
+            assert all(a.startswith("tls/") == tls for a in args.connect)
+            assert not any(pw in " ".join(spec.argv) for pw in creds.values())
+        assert ("--tls" in specs[0].argv) == tls
+
+
+def test_dry_run_tls_names_the_tls_endpoint(tmp_path):
+    out, procs = dry_run("paper-blender-6", "--tls", "--port", "7556", "--out", str(tmp_path))
+    assert "router tls/127.0.0.1:7556" in out.splitlines()[0]
+    assert "--listen tls/127.0.0.1:7556" in procs["router"] and "--tls" in procs["router"]
+    ca = str(tmp_path / "auth" / "ca.crt")
+    for name, cmd in procs.items():
+        if name == "world" or name.startswith("agent-"):
+            argv = shlex.split(cmd)
+            assert argv[argv.index("--tls-root-ca") + 1] == ca
+            assert argv[argv.index("--connect") + 1] == "tls/127.0.0.1:7556"
+
+
+def test_tls_without_access_control_is_refused():
+    r = subprocess.run([*SHOAL, "run", "paper-blender-6", "--tls", "--no-acl", "--dry-run"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--no-acl" in r.stderr
