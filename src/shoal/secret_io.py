@@ -35,14 +35,16 @@ def read_password_file(path: str | os.PathLike) -> str:
         fd = os.open(p, os.O_RDONLY | os.O_NOFOLLOW)
     except OSError as e:
         raise SecretError(f"--password-file {p}: cannot read it ({e.strerror})") from None
-    with os.fdopen(fd, "rb") as f:
-        st = os.fstat(f.fileno())
+    try:
+        st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
             raise SecretError(f"--password-file {p}: not a regular file")
         if st.st_mode & OTHERS:
             raise SecretError(f"--password-file {p}: group or others may access it (mode "
                               f"{stat.S_IMODE(st.st_mode):04o}); chmod 600 {p}")
-        text = f.read(4096).decode(errors="replace")
+        text = os.read(fd, 4096).decode(errors="replace")
+    finally:
+        os.close(fd)
     password = text.splitlines()[0] if text else ""
     if not password:
         raise SecretError(f"--password-file {p}: empty (the password is its first line)")
