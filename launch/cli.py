@@ -15,6 +15,7 @@ from shoal.launch import signals
 SUBCOMMANDS = {
     "plan": ("shoal.launch.plan", "assign slots from initial positions (no swarm needed)"),
     "run": ("shoal.launch.run", "launch a swarm: router, world, one process per vehicle"),
+    "auth": ("shoal.launch.auth", "write credentials (and a TLS CA) for processes started by hand"),
     "report": ("shoal.launch.report", "re-render pictures and tables from a run directory"),
     "sweep": ("shoal.launch.sweep", "a grid of runs (sizes, seeds, controllers, assignments)"),
     "router": ("shoal.world.router", "the zenoh router process (access control, no logic)"),

@@ -1,6 +1,7 @@
 """A minimal launcher for hand-started processes (the netns test; docs/multihost.md).
 
-    python netns_monitor.py --run RUN --count N --connect tcp/127.0.0.1:7447 --password P
+    python netns_monitor.py --run RUN --count N --connect tls/127.0.0.1:7447 \
+        --password-file AUTH/launcher.password --tls-root-ca AUTH/ca.crt
 
 Connects as user ``launcher``, waits for the world's and every vehicle's liveliness token,
 sends ``Ctl(start)`` (re-sent each second until the clock moves), feeds every bus message
@@ -31,15 +32,19 @@ def main() -> int:
     p.add_argument("--run", required=True)
     p.add_argument("--count", type=int, required=True)
     p.add_argument("--connect", required=True)
-    p.add_argument("--password", required=True)
+    p.add_argument("--password-file", required=True, help="the launcher's password file")
+    p.add_argument("--tls-root-ca", default=None, help="the run's CA (with tls/ endpoints)")
     a = p.parse_args()
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))
     import zenoh
 
     ns = SimpleNamespace(mode="client", connect=[a.connect], listen=None, config=None,
-                         user="launcher", password=a.password, connect_timeout_ms=10000)
-    session = zenoh.open(zconf.build(zenoh.Config, ns))
+                         user="launcher", password_file=a.password_file,
+                         tls_root_ca=a.tls_root_ca, connect_timeout_ms=10000)
+    session = zconf.open_session(zenoh, ns, "netns_monitor")
+    if session is None:
+        return 3
     fifo = zenoh.handlers.FifoChannel
     subs = [session.declare_subscriber(k, fifo(1 << 16)) for k in bus_keys(a.run, a.count)]
     live = session.liveliness().declare_subscriber(keys.alive(a.run, "**"), fifo(4096),

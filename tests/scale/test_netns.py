@@ -2,9 +2,12 @@
 
 Topology (exists only inside the test's own namespaces, never in the root namespace):
 
-    netns W:  router (--listen tcp/0.0.0.0:7447), world, monitor (launcher role)
-    netns Vi: agent i, connected with --connect tcp/10.213.i.1:7447
+    netns W:  router (--listen tls/0.0.0.0:7447 --tls), world, monitor (launcher role)
+    netns Vi: agent i, connected with --connect tls/10.213.i.1:7447
     veth pair per vehicle: W side 10.213.i.1/30, Vi side 10.213.i.2/30
+
+Every link is TLS with the test's own CA (the router's certificate names 127.0.0.1 and each
+10.213.i.1), user/password on top, passwords only in ``--password-file`` files.
 
 A 6-vehicle run completes; then vehicle 6's link is cut (``ip link set ... down`` on the
 world's side): its zenoh session is lost, its liveliness token vanishes at the router, its
@@ -25,7 +28,7 @@ import time
 from pathlib import Path
 
 import pytest
-from shoal.launch import scenarios
+from shoal.launch import scenarios, tls
 from shoal.world import acl
 
 from shoal import scenario as sc
@@ -174,27 +177,34 @@ def test_six_vehicles_over_veth_links_then_one_link_cut(tmp_path):
     scen = tmp_path / "scenario.json"
     scen.write_text(json.dumps(sc.to_dict(s)))
     creds = acl.make_credentials(N)
-    acl.write_auth_dir(tmp_path / "auth", creds)
+    auth = tmp_path / "auth"
+    acl.write_auth_dir(auth, creds)
+    ca = str(tls.write_tls(auth, RUN, hosts=[f"10.213.{i}.1" for i in range(1, N + 1)]))
+
+    def login(user):
+        return ["--user", user, "--password-file", str(acl.password_file(auth, user)),
+                "--tls-root-ca", ca]
+
     net, procs = Net(N), Procs(tmp_path)
     try:
         net.up()
-        router = procs.start("router", net.w, [*SHOAL, "router", "--listen", "tcp/0.0.0.0:7447",
-                                               "--run", RUN, "--count", str(N), "--auth-dir",
-                                               str(tmp_path / "auth")], stdout=subprocess.PIPE)
+        router = procs.start("router", net.w, [*SHOAL, "router", "--listen", "tls/0.0.0.0:7447",
+                                               "--tls", "--run", RUN, "--count", str(N),
+                                               "--auth-dir", str(auth)], stdout=subprocess.PIPE)
         assert "router ready" in router.stdout.readline().decode()
-        local = "tcp/127.0.0.1:7447"
+        local = "tls/127.0.0.1:7447"
         procs.start("world", net.w, [*SHOAL, "world", "--scenario", str(scen), "--run", RUN,
-                                     "--connect", local, "--user", "world",
-                                     f"--password={creds['world']}", "--out", str(tmp_path)])
+                                     "--connect", local, *login("world"), "--out",
+                                     str(tmp_path)])
         mon = procs.start("monitor", net.w, [sys.executable, str(MONITOR), "--run", RUN,
                                              "--count", str(N), "--connect", local,
-                                             f"--password={creds['launcher']}"],
-                          stdout=subprocess.PIPE)
+                                             "--password-file",
+                                             str(acl.password_file(auth, "launcher")),
+                                             "--tls-root-ca", ca], stdout=subprocess.PIPE)
         for i in range(1, N + 1):
             procs.start(f"agent-{i}", net.v[i], [
                 *SHOAL, "agent", "--id", str(i), "--scenario", str(scen), "--run", RUN,
-                "--connect", f"tcp/10.213.{i}.1:7447", "--user", f"vehicle{i}",
-                f"--password={creds[f'vehicle{i}']}"])
+                "--connect", f"tls/10.213.{i}.1:7447", *login(f"vehicle{i}")])
         q, seen = lines(mon.stdout), []
         wait_for(q, lambda e: e["event"] == "ready", 60, seen)
         first = wait_for(q, lambda e: e["event"] == "complete", 120, seen)

@@ -155,3 +155,20 @@ def test_agent_with_a_missing_password_file_exits_2_naming_it(tmp_path):
 def test_router_tls_bad_input_exits_2(argv, needle):
     r = subprocess.run([*SHOAL, "router", *argv], capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and needle in r.stderr, r.stderr
+
+
+def test_shoal_auth_writes_a_private_dir_and_prints_no_secret(tmp_path):
+    d = tmp_path / "auth"
+    r = subprocess.run([*SHOAL, "auth", str(d), "--count", "2", "--tls", "--host", "10.9.8.7"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert mode(d) == 0o700 and all(mode(p) == 0o600 for p in d.iterdir())
+    creds = acl.read_auth_dir(d)
+    assert set(creds) == {"world", "launcher", "vehicle1", "vehicle2"}
+    assert not any(pw in r.stdout + r.stderr for pw in creds.values())
+    leaf = x509.load_pem_x509_certificates((d / acl.ROUTER_CERT).read_bytes())[0]
+    san = leaf.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    assert "10.9.8.7" in {str(a) for a in san.get_values_for_type(x509.IPAddress)}
+    r = subprocess.run([*SHOAL, "auth", str(tmp_path / "x"), "--count", "2", "--host", "h"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "--tls" in r.stderr
