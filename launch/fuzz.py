@@ -163,7 +163,8 @@ class Fuzzer:
                 ns = SimpleNamespace(mode="client", connect=[launch.endpoint], listen=None,
                                      config=None, user=user if creds else None,
                                      password=creds[user] if creds else None,
-                                     connect_timeout_ms=5000)
+                                     tls_root_ca=str(launch.out / "auth" / "ca.crt")
+                                     if launch.tls else None, connect_timeout_ms=5000)
                 session = zenoh.open(zconf.build(zenoh.Config, ns))
                 self.sessions.append(session)
             for k in KINDS:

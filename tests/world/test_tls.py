@@ -170,3 +170,20 @@ def test_traffic_and_credentials_are_not_readable_on_the_wire(tls_router, tmp_pa
     assert len(tls_wire.data) > 1000
     assert marker not in tls_wire.data and b"vehicle1" not in tls_wire.data
     assert not any(pw.encode() in tls_wire.data for pw in creds.values())
+
+
+@pytest.mark.system
+def test_a_host_name_the_certificate_does_not_list_exits_2(tls_router):
+    """The run CA signed it, but for other names: a client reaching the router by another
+    address must not accept it (zenoh's name check, and our diagnosis says why)."""
+    _, _, auth, ca, _ = tls_router
+    port = free_port()
+    ep = f"tls/127.0.0.2:{port}"  # the certificate names localhost and 127.0.0.1 only
+    proc = router.spawn(ep, run=RUN, count=COUNT, auth_dir=auth, tls=True)
+    try:
+        r = agent(ep, auth, ca)
+    finally:
+        proc.terminate()
+        proc.wait(10)
+    assert r.returncode == 2, r.stderr
+    assert ep in r.stderr and str(ca) in r.stderr and "does not match" in r.stderr
