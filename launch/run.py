@@ -558,7 +558,7 @@ def execute(args, s: sc.Scenario, out: Path, hooks=(), holds=(), on_launch=None)
     scenarios.write_resolved(out, s)
     tls = bool(getattr(args, "tls", False))
     creds = None if args.no_acl else credentials.prepare(out, run, s.swarm.count, tls)
-    specs = plan(s, out, port, run, creds, camera_videos(args), tls)
+    specs = plan(s, out, port, run, creds, camera_videos(args), tls=tls)
     launch = Launch(args, s, out, port, run, creds)
     launch.hooks, launch.holds = list(hooks), list(holds)
     if on_launch is not None:
@@ -647,7 +647,7 @@ def main(args) -> int:
     if args.dry_run:
         port = args.port or free_port()
         creds = None if args.no_acl else {}
-        print(format_plan(s, plan(s, out, port, run_name(s), creds, camera_videos(args), tls),
+        print(format_plan(s, plan(s, out, port, run_name(s), creds, camera_videos(args), tls=tls),
                           out, run_name(s), port,
                           acl=not args.no_acl, tls=tls))
         return EXIT_OK
