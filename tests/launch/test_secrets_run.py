@@ -113,3 +113,47 @@ def test_no_other_user_reads_a_running_swarms_credentials(shared_dir):
     assert json.loads((out / "summary.json").read_text())["converged"] is True
     if not checked_as_nobody:
         pytest.skip(f"/proc checked as root only: {nobody_unavailable()}")
+
+
+def test_plain_run_with_keep_auth_keeps_a_private_auth_dir(tmp_path):
+    """Without --tls too, no child's command line or environment holds a password; with
+    --keep-auth the auth dir outlives the run, still 0700 with 0600 files."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen([*SHOAL, "run", "paper-blender-6", "--keep-auth", "--out", str(out),
+                             "--progress", "never"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        wait_file(out / "pids.json", proc, 90)
+        passwords = [p.read_text().strip().encode() for p in (out / "auth").glob("*.password")]
+        assert len(passwords) == 8
+        leaks = []
+        for c in json.loads((out / "pids.json").read_text()):
+            for what in ("cmdline", "environ"):
+                try:
+                    text = Path(f"/proc/{c['pid']}/{what}").read_bytes()
+                except OSError:  # a short run may be over already: its argv is in pids.json
+                    continue
+                leaks += [(c["name"], what) for s in passwords if s in text]
+            leaks += [(c["name"], "pids.json") for s in passwords if s.decode() in
+                      " ".join(c["argv"])]
+        assert not leaks
+        _, stderr = proc.communicate(timeout=240)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(30)
+    assert proc.returncode == 0, stderr.decode()[-2000:]
+    auth = out / "auth"
+    assert stat_mode(auth) == 0o700
+    assert sorted(p.name for p in auth.iterdir()) == sorted(
+        ["users.txt"] + [f"{u}.password" for u in ["world", "launcher"]
+                         + [f"vehicle{i}" for i in range(1, 7)]])
+    assert all(stat_mode(p) == 0o600 for p in auth.iterdir())
+    umask = os.umask(0o022)
+    os.umask(umask)
+    if not umask & 0o044:  # the rest keeps the modes the user's umask gives it
+        assert stat_mode(out / "summary.json") & 0o044 == 0o044
+
+
+def stat_mode(path: Path) -> int:
+    return path.stat().st_mode & 0o777
