@@ -7,6 +7,10 @@ Foxglove expects).  A sample that does not decode as a wire message goes to the 
 
 Times: ``log_time`` is the message's sim time ``t`` in ns where it has one (otherwise the
 latest sim time seen), ``publish_time`` the wall time (ns) the launcher received it.
+
+The file also carries Foxglove's well-known schemas (``/foxglove/...`` topics, protobuf,
+launch/view/foxglove.py), so Foxglove draws the swarm as a scene; :func:`read` and
+:attr:`Recorder.count` leave them out (``Recorder.foxglove_count`` counts them).
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ WIRE_TYPES = (wire.Cmd, wire.Sense, wire.Tx, wire.Rx, wire.Status, wire.Clock, w
 RAW_TOPIC = "raw"
 PROFILE = "shoal"
 _json = msgspec.json.Encoder()
+_SCENE_TYPES = (wire.Truth, wire.Status, wire.Event)  # the kinds the Foxglove scene uses
 
 
 def json_schema(t: type) -> bytes:
@@ -49,7 +54,9 @@ def _sim_ns(t: float) -> int:
 class Recorder:
     """Write decoded bus samples to an MCAP file; :meth:`close` finishes it."""
 
-    def __init__(self, path: Path, metadata: dict[str, str] | None = None):
+    def __init__(self, path: Path, metadata: dict[str, str] | None = None, scenario=None):
+        """``scenario``: for the Foxglove scene's rocks and hull size (default: the
+        ``scenario.json`` beside ``path``, which the launchers write first)."""
         self.path = Path(path)
         self._file = open(self.path, "wb")
         self._w = Writer(self._file, compression=CompressionType.ZSTD)
@@ -67,6 +74,24 @@ class Recorder:
         self.count = 0
         self.raw_count = 0
         self.closed = False
+        self._scene = self._foxglove(scenario)
+        self.scene_errors: dict[str, int] = {}
+
+    def _foxglove(self, scenario):
+        from .view.foxglove import Scene
+
+        if scenario is None and (self.path.parent / "scenario.json").exists():
+            from .scenarios import read_resolved
+
+            try:
+                scenario = read_resolved(self.path.parent / "scenario.json")
+            except (OSError, ValueError):
+                scenario = None
+        return Scene(self._w, scenario)
+
+    @property
+    def foxglove_count(self) -> int:
+        return self._scene.count
 
     def _channel(self, topic: str, t: type | None) -> int:
         cid = self._channels.get((topic, t))
@@ -87,6 +112,12 @@ class Recorder:
         self._w.add_message(self._channel(key, type(msg)), log_time=log,
                             data=_json.encode(msg), publish_time=wall_ns, sequence=self.count)
         self.count += 1
+        if type(msg) in _SCENE_TYPES:
+            try:
+                self._scene.write(msg, log)
+            except Exception as e:  # the scene is a picture: it must never stop a record
+                self.scene_errors[type(e).__name__] = self.scene_errors.get(
+                    type(e).__name__, 0) + 1
 
     def write_raw(self, key: str, data: bytes, reason: str, wall_ns: int) -> None:
         """Record a sample that did not decode (``reason`` from :class:`wire.WireError`)."""
@@ -141,6 +172,8 @@ def read(path: Path) -> Iterator[tuple[str, object, int, int]]:
         reader = make_reader(f)
         for schema, channel, message in reader.iter_messages(log_time_order=False):
             name = schema.name if schema is not None else ""
+            if channel.message_encoding != "json":
+                continue  # the Foxglove scene (protobuf), not a bus message
             if name in decoders:
                 msg = decoders[name].decode(message.data)
             else:

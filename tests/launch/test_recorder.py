@@ -6,6 +6,7 @@ import json
 import msgspec
 from mcap.reader import make_reader
 from shoal.launch import recorder
+from shoal.launch.view.foxglove import TOPICS
 
 from shoal import keys, wire
 
@@ -56,16 +57,19 @@ def test_roundtrip_channels_schemas_and_times(tmp_path):
     with open(path, "rb") as f:
         reader = make_reader(f)
         summ = reader.get_summary()
-        topics = {c.topic for c in summ.channels.values()}
-        assert topics == {k for k, _ in msgs} | {recorder.RAW_TOPIC}
-        for ch in summ.channels.values():
+        # the bus channels are JSON; the Foxglove scene's (launch/view/foxglove.py) protobuf
+        bus = [c for c in summ.channels.values() if not c.topic.startswith("/foxglove/")]
+        assert {c.topic for c in summ.channels.values()} - {c.topic for c in bus} <= set(
+            TOPICS.values())
+        assert {c.topic for c in bus} == {k for k, _ in msgs} | {recorder.RAW_TOPIC}
+        for ch in bus:
             assert ch.message_encoding == "json"
             schema = summ.schemas[ch.schema_id]
             assert schema.encoding == "jsonschema"
             doc = json.loads(schema.data)
             assert doc["type"] == "object"
         # each JSON message's fields are exactly the schema's properties (Foxglove-readable)
-        for schema, _, msg in reader.iter_messages():
+        for schema, _, msg in reader.iter_messages(topics=[c.topic for c in bus]):
             props = set(json.loads(schema.data)["properties"])
             assert set(json.loads(msg.data)) <= props
         md = list(reader.iter_metadata())
