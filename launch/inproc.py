@@ -358,8 +358,9 @@ class InprocRun:
 
 
 # ---------------------------------------------------------------------- the command
-def execute(args, s: sc.Scenario, out: Path, run: str) -> int:
-    """``shoal run --inproc``: run, write the outputs, print the table; the exit code."""
+def execute(args, s: sc.Scenario, out: Path, run: str, on_run=None) -> int:
+    """``shoal run --inproc``: run, write the outputs, print the table; the exit code
+    (``on_run(r)`` is called with the :class:`InprocRun` before it starts: the view)."""
     from . import report, scenarios
     from . import summary as sm
     from .progress import Progress, format_line
@@ -373,6 +374,8 @@ def execute(args, s: sc.Scenario, out: Path, run: str) -> int:
     tty = {"auto": None, "always": True, "never": False}[getattr(args, "progress", "auto")]
     bar = Progress(sys.stdout, tty)
     r = InprocRun(s, run, out, record=not getattr(args, "no_record", False))
+    if on_run is not None:
+        on_run(r)
 
     def progress(rr: InprocRun) -> None:
         wall = time.monotonic()

@@ -78,6 +78,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(deterministic, no zenoh, as fast as it can; docs/scaling.md)")
     p.add_argument("--no-record", action="store_true",
                    help="with --inproc: do not write run.mcap (large swarms)")
+    from .view import live
+
+    live.add_arguments(p)
 
 
 # ------------------------------------------------------------------------ the plan
@@ -637,7 +640,9 @@ def main(args) -> int:
             return EXIT_OK
         from . import inproc
 
-        return inproc.execute(args, s, out, run_name(s))
+        with _view(args, s) as view:
+            return view.code if view.code is not None else inproc.execute(
+                args, s, out, run_name(s), on_run=view.attach_inproc)
     if args.dry_run:
         port = args.port or free_port()
         creds = None if args.no_acl else {}
@@ -645,4 +650,13 @@ def main(args) -> int:
                           run_name(s), port,
                           acl=not args.no_acl))
         return EXIT_OK
-    return execute(args, s, out)
+    with _view(args, s) as view:
+        return view.code if view.code is not None else execute(
+            args, s, out, on_launch=view.attach_launch)
+
+
+def _view(args, s: sc.Scenario):
+    """The live view ``--view`` asks for (launch/view/live.py); ``.code`` 2 on a bad flag."""
+    from .view import live
+
+    return live.Session(args, s, run_name(s))

@@ -63,10 +63,15 @@ class RunState:
         #: messages refused: "status_spoofed" (a Status whose src is not its key's id)
         self.dropped: Counter = Counter()
         self._parsed: dict[str, tuple | None] = {}
+        #: callables ``(key, msg)`` shown every message fed, before it is accounted (the
+        #: live view, launch/view/hub.py); they must return at once and never raise
+        self.observers: list = []
 
     # ------------------------------------------------------------------ feeding
     def feed(self, key: str, msg) -> None:
         """Account one decoded wire message received on ``key``."""
+        for observe in self.observers:
+            observe(key, msg)
         self.by_kind[type(msg).__name__] += 1
         parsed = self._parsed.get(key, False)
         if parsed is False:  # a key is parsed once (a run has a few per vehicle)
