@@ -16,6 +16,7 @@ SUBCOMMANDS = {
     "plan": ("shoal.launch.plan", "assign slots from initial positions (no swarm needed)"),
     "run": ("shoal.launch.run", "launch a swarm: router, world, one process per vehicle"),
     "report": ("shoal.launch.report", "re-render pictures and tables from a run directory"),
+    "view": ("shoal.launch.view.replay", "replay a run directory's run.mcap in the browser"),
     "sweep": ("shoal.launch.sweep", "a grid of runs (sizes, seeds, controllers, assignments)"),
     "router": ("shoal.world.router", "the zenoh router process (access control, no logic)"),
     "world": ("shoal.world.process", "the world process (physics, sensors, channel)"),

@@ -38,7 +38,7 @@ def bind(port: int | None) -> socket.socket:
     except OSError as e:
         sock.close()
         if e.errno in (errno.EADDRINUSE, errno.EACCES):
-            raise PortInUse(f"port {port} on {HOST} is in use ({e.strerror})") from None
+            raise PortInUse(f"{HOST}:{port} is in use ({e.strerror})") from None
         raise
     sock.listen(64)
     return sock

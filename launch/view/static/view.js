@@ -13,7 +13,8 @@ const S = {
   init: null, mode: "live", ended: false, t: 0,
   ft: [], frames: [],          // frame times, flat [id, x, y, h, ...] pose lists
   status: {},                  // id -> [[t, phase, epoch]]
-  tx: [], txt: [], rxOf: new Map(),  // [t, src, dst], their times; "src:t_sent" -> [[dst, t]]
+  tx: [], txt: [], txOfSrc: {},  // [t, src, dst], their times, src -> indices into tx
+  rxOf: new Map(),             // tx index -> [[dst, t]] (its deliveries)
   events: [], plans: [], metrics: [],
   received: {}, statuses: {}, decimated: {}, updates: 0,
 };
@@ -35,9 +36,13 @@ function apply(u) {
     (S.status[id] = S.status[id] || []).push([t, phase, epoch]);
     S.statuses[id] = (S.statuses[id] || 0) + 1;
   }
-  for (const tx of u.tx) { S.tx.push(tx); S.txt.push(tx[0]); }
+  for (const tx of u.tx) {
+    (S.txOfSrc[tx[1]] = S.txOfSrc[tx[1]] || []).push(S.tx.length);
+    S.tx.push(tx); S.txt.push(tx[0]);
+  }
   for (const [ts, src, dst, t] of u.rx) {
-    const k = src + ":" + ts;
+    const k = matchTx(src, ts);
+    if (k < 0) continue;  // its transmission was thinned out
     if (!S.rxOf.has(k)) S.rxOf.set(k, []);
     S.rxOf.get(k).push([dst, t]);
   }
@@ -75,6 +80,18 @@ function start(m) {
 }
 
 // ------------------------------------------------------------------ time and lookup
+// A delivery's t_sent is the world's step time when it took the Tx (a multi-process
+// vehicle stamps its Tx with its own clock): the sender's Tx nearest to it, within 0.5 s.
+function matchTx(src, ts) {
+  const idx = S.txOfSrc[src] || [];
+  let best = -1, bd = 0.5;
+  for (let j = idx.length - 1; j >= 0; j--) {
+    const d = Math.abs(S.tx[idx[j]][0] - ts);
+    if (d <= bd) { best = idx[j]; bd = d; }
+    if (S.tx[idx[j]][0] < ts - 0.5) break;
+  }
+  return best;
+}
 function bisect(arr, t) {  // index of the last element <= t (-1 if none)
   let lo = 0, hi = arr.length;
   while (lo < hi) { const mid = (lo + hi) >> 1; if (arr[mid] <= t) lo = mid + 1; else hi = mid; }
@@ -164,13 +181,13 @@ function drawRings(g, t, poses) {
   let n = 0;
   for (let i = bisect(S.txt, t); i >= 0 && n < MAX_RINGS; i--, n++) {
     const [ts, src, dst] = S.tx[i], frac = (t - ts) / life;
-    if (frac > 1) break;
+    if (frac > 1) { if (t - ts > life + 1) break; continue; }  // Tx times of two vehicles may interleave
     const from = poses.get(src);
     if (!from || frac < 0) continue;
     const [cx, cy] = px(from[0], from[1]), rad = frac * ch.range_m;
     g.strokeStyle = `rgba(0,90,200,${0.8 * (1 - frac)})`; g.lineWidth = 1.5;
     g.beginPath(); g.arc(cx, cy, rad * V.scale, 0, 2 * Math.PI); g.stroke();
-    const got = new Map((S.rxOf.get(src + ":" + ts) || []).map((r) => [r[0], r[1]]));
+    const got = new Map((S.rxOf.get(i) || []).map((r) => [r[0], r[1]]));
     for (const [id, [x, y]] of poses) {
       if (id === src || (dst !== 0 && id !== dst)) continue;
       const d = Math.hypot(x - from[0], y - from[1]);
