@@ -421,6 +421,13 @@ def execute(args, s: sc.Scenario, out: Path, run: str, on_run=None) -> int:
                                        budget_s=getattr(args, "liveness_budget", None)))
         sm.write(out / "summary.json", summary)
         report.render_trajectories(summary, r.state, out / "trajectories.png")
+        if getattr(args, "video", False):  # as a multi-process run does (run.finish)
+            from . import video
+
+            try:
+                video.write(out / "replay.mp4", summary, r.state)
+            except ValueError as e:
+                print(f"warning: no video: {e}", file=sys.stderr)
         print(report.table(summary))
     except Exception as e:
         print(f"error: could not write the run's outputs: {type(e).__name__}: {e}",
@@ -436,5 +443,6 @@ def execute(args, s: sc.Scenario, out: Path, run: str, on_run=None) -> int:
         print(f"formation not complete: {r.end_reason}", file=sys.stderr)
         code = EXIT_NOT_CONVERGED
     print(f"outputs in {out}: summary.json, "
-          + ("run.mcap, " if r.recorder else "") + "trajectories.png (in-process run)")
+          + ("run.mcap, " if r.recorder else "") + "trajectories.png"
+          + (", replay.mp4" if (out / "replay.mp4").exists() else "") + " (in-process run)")
     return code
