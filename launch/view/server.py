@@ -107,9 +107,9 @@ class ViewServer:
         app.router.add_get("/", self._index)
         app.router.add_get("/view.js", self._js)
         app.router.add_get("/ws", self._ws)
-        runner = web.AppRunner(app, access_log=None)
+        runner = web.AppRunner(app, access_log=None, shutdown_timeout=1.0)
         await runner.setup()
-        await web.SockSite(runner, self.sock, shutdown_timeout=1.0).start()
+        await web.SockSite(runner, self.sock).start()
         self._ready.set()
         ticker = asyncio.create_task(self._tick()) if self.live else None
         await self._stop.wait()
