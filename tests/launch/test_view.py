@@ -70,13 +70,14 @@ class Proc:
                 self.p.wait()
 
 
+RUN_ARGS = ["reef-10", "--inproc", "--video", "--rtf", "10", "--set", "run.max_sim_s=50",
+            "--fault", "loss:0.6:10@15", "--progress", "never"]
+
+
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
     out = tmp_path_factory.mktemp("view") / "reef"
-    proc = Proc(["run", "reef-10", "--inproc", "--view", "--view-linger", "600", "--video",
-                 "--rtf", "10", "--set", "run.max_sim_s=50", "--fault", "loss:0.6:10@15",
-                 "--out", str(out),
-                 "--progress", "never"])
+    proc = Proc(["run", *RUN_ARGS, "--view", "--view-linger", "600", "--out", str(out)])
     yield proc, out
     proc.stop()
 
@@ -178,6 +179,21 @@ def test_mcap_foxglove_topics_carry_every_pose_at_the_truth_rate_and_the_rocks(l
     assert {m.name for _, _, m in fox[TOPICS["log"]]} == {"world"}
     plan = fox[TOPICS["plan"]][-1][2]
     assert {e.id for e in plan.entities} == {"plan/slots", "plan/links"}
+
+
+def test_the_view_changes_nothing_in_the_run(live, tmp_path):
+    """The same in-process run without --view (unpaced): the same record, message for
+    message kind, the same end (the in-process runner is deterministic)."""
+    import json
+
+    out = done(live)
+    plain = tmp_path / "plain"
+    r = subprocess.run([*SHOAL, "run", *RUN_ARGS, "--out", str(plain)], capture_output=True,
+                       text=True)
+    assert r.returncode in (0, 3), r.stderr
+    a, b = (json.loads((d / "summary.json").read_text()) for d in (out, plain))
+    assert a["messages"] == b["messages"] and a["recorder"] == b["recorder"]
+    assert (a["t_end_s"], a["metrics"]) == (b["t_end_s"], b["metrics"])
 
 
 def test_inproc_video_is_written(live):
