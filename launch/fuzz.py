@@ -300,6 +300,10 @@ def main(args) -> int:
         print("error: shoal fuzz needs the real bus (no --inproc / --dry-run)",
               file=sys.stderr)
         return run.EXIT_INPUT
+    if getattr(args, "view", False) or getattr(args, "view_port", None) is not None:
+        print("error: --view is not supported by shoal fuzz (watch the run's record "
+              "afterwards with shoal view DIR)", file=sys.stderr)
+        return run.EXIT_INPUT
     try:
         s, _ = scenarios.load(args.scenario, args.set, args.seed, args.rtf)
         s = faults.with_cli_faults(s, args.fault or [])

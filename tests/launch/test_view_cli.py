@@ -51,3 +51,8 @@ def test_the_server_picks_a_free_port_when_none_is_asked(tmp_path):
             ViewServer(hub=None, init={}, port=None, live=False) as b:
         assert len({a.port, b.port, port}) == 3
         assert a.url.startswith("http://127.0.0.1:")
+
+
+def test_fuzz_refuses_view_instead_of_ignoring_it(tmp_path, capsys):
+    assert cli.main(["fuzz", "paper-blender-6", "--view", "--out", str(tmp_path)]) == 2
+    assert "--view is not supported by shoal fuzz" in capsys.readouterr().err
