@@ -6,8 +6,8 @@ message classes (``foxglove.messages``, protobuf encoding, their own schemas):
 * ``/foxglove/tf`` (``foxglove.FrameTransforms``): ``world`` -> ``vehicle<id>`` for every
   vehicle at every Truth sample (the truth rate, ``world.truth_hz``);
 * ``/foxglove/hulls`` (``foxglove.SceneUpdate``): one entity ``hull/<id>`` per vehicle in
-  its own frame (a box coloured by its phase, a heading arrow and its id), again whenever a
-  phase changes;
+  its own frame (a box coloured by its phase, a heading arrow and its id); a vehicle's
+  entity again whenever its phase changes;
 * ``/foxglove/rocks`` (``foxglove.SceneUpdate``): one entity ``rock/<k>`` per scenario
   obstacle in ``world`` (a cylinder for a circle, an outline for a polygon);
 * ``/foxglove/plan`` (``foxglove.SceneUpdate``): the agreed pattern's slots and the
@@ -86,8 +86,8 @@ class Scene:
                 self._plan_dirty = True
             if self.phase.get(int(msg.src)) != msg.phase:
                 self.phase[int(msg.src)] = msg.phase
-                if self.ids:
-                    self._put("hulls", self._hulls(msg.t), log_ns)
+                if self.ids:  # that hull alone (the others stay as they are)
+                    self._put("hulls", self._hulls(msg.t, [int(msg.src)]), log_ns)
         elif cls is wire.Event:
             self._put("log", self._log(msg), log_ns)
 
@@ -134,11 +134,12 @@ class Scene:
     def _pose(self, x: float = 0.0, y: float = 0.0, z: float = 0.0, deg: float = 0.0):
         return self.fm.Pose(position=self.fm.Vector3(x=x, y=y, z=z), orientation=self._yaw(deg))
 
-    def _hulls(self, t: float):
+    def _hulls(self, t: float, ids=None):
+        """The hull entities of ``ids`` (default: every vehicle)."""
         fm = self.fm
         L, W = (self.s.vehicle.length_m, self.s.vehicle.width_m) if self.s else (0.55, 0.45)
         ents = []
-        for vid in self.ids:
+        for vid in self.ids if ids is None else ids:
             phase = self.phase.get(vid, "")
             col = self._colour(PHASE_RGB.get(phase, UNKNOWN_RGB))
             ents.append(fm.SceneEntity(
