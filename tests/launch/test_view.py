@@ -166,10 +166,12 @@ def test_mcap_foxglove_topics_carry_every_pose_at_the_truth_rate_and_the_rocks(l
         else:
             (ln,) = ent.lines
             assert np.allclose([(p.x, p.y) for p in ln.points], ob.polygon)
-    _, _, hulls = fox[TOPICS["hulls"]][-1]
+    hulls = {}  # as Foxglove shows them: an entity replaces the one of the same id
+    for _, _, up in fox[TOPICS["hulls"]]:
+        hulls.update({e.id: e for e in up.entities})
     ids = sorted(p.id for p in truths[-1].poses)
-    assert sorted(e.id for e in hulls.entities) == sorted(f"hull/{v}" for v in ids)
-    for e in hulls.entities:  # the last hull colours are the vehicles' last phases
+    assert sorted(hulls) == sorted(f"hull/{v}" for v in ids)
+    for e in hulls.values():  # the last hull colours are the vehicles' last phases
         vid = int(e.id.split("/")[1])
         assert e.frame_id == frame_of(vid) and e.frame_locked
         rgb = vh.PHASE_RGB.get(statuses[vid][-1].phase, vh.UNKNOWN_RGB)
