@@ -7,7 +7,8 @@ by the server thread about ten times a wall second (or by the replay every half 
 second), empties those deques into one *update* — a JSON-ready dict of lists — feeds the
 hub's own :class:`RunState` (so the plan and the formation errors are computed exactly as
 ``summary.json`` computes them) and appends the update to :attr:`history`, which a page
-that connects later receives first.  When the recorder outruns the server thread, the
+that connects later receives first (a live hub keeps only the last rings and a frame per
+sim second there, so an hour-long run does not grow the launcher).  When the recorder outruns the server thread, the
 deques drop their oldest Tx / Rx (counted in ``decimated``), never a Status or an Event.
 
 Update lists (times in sim seconds):
@@ -41,6 +42,9 @@ MAX_QUEUED_TX, MAX_QUEUED_RX, MAX_QUEUED_TRUTH = 4000, 20000, 4000
 #: at most this many rings / deliveries go to the page per live update (evenly thinned)
 LIVE_TX_PER_UPDATE, LIVE_RX_PER_UPDATE = 300, 1500
 METRIC_DT = 0.5  # sim seconds between two formation-error samples
+#: what a live hub keeps for a page that connects late: the last rings and deliveries, and
+#: truth frames at least this many sim seconds apart (every frame goes to connected pages)
+HISTORY_TX, HISTORY_RX, HISTORY_FRAME_DT = 2000, 20000, 1.0
 _LISTS = ("frames", "status", "tx", "rx", "events", "plans", "metrics")
 
 
@@ -89,6 +93,11 @@ class Hub:
         self.taken = {"Truth": 0, "Tx": 0, "Rx": 0}  # counted by flush (server thread)
         self.state = RunState(run, s.swarm.count)
         self.history: dict = {k: [] for k in _LISTS}
+        if live:  # a long live run must not grow the launcher: past rings are not kept
+            self.history["tx"] = deque(maxlen=HISTORY_TX)
+            self.history["rx"] = deque(maxlen=HISTORY_RX)
+        self._history_frame_t = -1e18
+        self._last_frame: list | None = None
         self.thinned = {"tx": 0, "rx": 0}
         self._plan_key = None
         self._metric_t = -1e18
@@ -156,7 +165,14 @@ class Hub:
             up["metrics"].append(self._metric())
         up["t"] = self.t
         for k in _LISTS:
-            self.history[k].extend(up[k])
+            if k != "frames":
+                self.history[k].extend(up[k])
+        for f in up["frames"]:  # live: a late page gets one frame per HISTORY_FRAME_DT
+            if not self.live or f[0] - self._history_frame_t >= HISTORY_FRAME_DT:
+                self.history["frames"].append(f)
+                self._history_frame_t = f[0]
+        if up["frames"]:
+            self._last_frame = up["frames"][-1]
         up["decimated"] = self.decimated()
         return up
 
@@ -206,5 +222,8 @@ class Hub:
     def snapshot(self) -> dict:
         """Everything so far as one update (what a page that connects now receives first)."""
         snap = {k: list(self.history[k]) for k in _LISTS}
+        last = self._last_frame
+        if last is not None and (not snap["frames"] or snap["frames"][-1][0] < last[0]):
+            snap["frames"].append(last)  # the newest poses, whatever the history keeps
         snap.update(t=self.t, decimated=self.decimated())
         return snap

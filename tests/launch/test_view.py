@@ -223,8 +223,12 @@ def check_page(b, out):
            "document.getElementById('fov').checked = false")
     time.sleep(0.3)  # a few animation frames
     st = b.eval("window.shoal.stats()")
+    # every vehicle in every frame; a replay's page gets every Truth (a live page that
+    # connects late gets one per sim second of what it missed, then every one)
     assert {int(k): v for k, v in st["received"].items()} == {
-        p.id: len(truths) for p in truths[0].poses}  # every vehicle in every frame
+        p.id: st["frames"] for p in truths[0].poses}
+    if st["mode"] == "replay":
+        assert st["frames"] == len(truths)
     assert {int(k): v for k, v in st["statuses"].items()} == {
         v: len(x) for v, x in statuses.items()}
     truth = min(truths, key=lambda m: abs(m.t - st["drawn_t"]))

@@ -54,7 +54,13 @@ def test_every_truth_and_status_reaches_the_page_and_the_plan_is_the_runs(synthe
     m = [m for u in ups for m in u["metrics"]][-1]
     assert m[3] == {"arrived": syn.n}
     assert m[1] is not None and m[1] < 0.2  # the synthetic run ends close to its slots
-    assert hub.snapshot()["frames"] == frames  # a late page gets the same
+    replay = vh.Hub(scenario(syn.n), RUN, live=False)
+    fed(syn, replay)
+    assert replay.snapshot()["frames"] == frames  # a replay's page gets every frame
+    late = hub.snapshot()["frames"]  # a live page that connects late: one per sim second
+    assert late[-1] == frames[-1] and late[0] == frames[0]
+    assert all(b[0] - a[0] >= vh.HISTORY_FRAME_DT - 1e-9 for a, b in zip(late[:-2], late[1:-1], strict=True))
+    assert len(late) <= frames[-1][0] / vh.HISTORY_FRAME_DT + 2
 
 
 def test_a_flood_of_transmissions_is_thinned_and_counted_not_queued_without_bound():
