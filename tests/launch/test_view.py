@@ -1,6 +1,6 @@
 """The view end to end: a short in-process run with --view, its run.mcap, its replay.
 
-One run of reef-10 (50 sim s, paced at rtf 10, a loss fault, --video) serves the live page and lingers;
+One run of reef-10 (50 sim s, paced at rtf 20, a loss fault, --video) serves the live page and lingers;
 a real headless Chromium (tests/launch/browser.py) opens it and, later, the page of
 ``shoal view DIR``, and the test checks the screenshot's pixels against the recorded
 truth: each vehicle's phase colour at its projected position, the rock colour at each
@@ -70,7 +70,7 @@ class Proc:
                 self.p.wait()
 
 
-RUN_ARGS = ["reef-10", "--inproc", "--video", "--rtf", "10", "--set", "run.max_sim_s=50",
+RUN_ARGS = ["reef-10", "--inproc", "--video", "--rtf", "20", "--set", "run.max_sim_s=50",
             "--fault", "loss:0.6:10@15", "--progress", "never"]
 
 

@@ -63,7 +63,7 @@ async def first_transforms(url: str, timeout: float = 120.0):
 def test_live_foxglove_server_advertises_the_scene_and_streams_every_pose(tmp_path):
     port = free_port()
     p = subprocess.Popen([*SHOAL, "run", "paper-blender-6", "--inproc", "--foxglove",
-                          str(port), "--rtf", "2", "--set", "run.max_sim_s=12",
+                          str(port), "--rtf", "4", "--set", "run.max_sim_s=12",
                           "--progress", "never", "--out", str(tmp_path)],
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
