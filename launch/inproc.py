@@ -364,8 +364,9 @@ class InprocRun:
 
 
 # ---------------------------------------------------------------------- the command
-def execute(args, s: sc.Scenario, out: Path, run: str) -> int:
-    """``shoal run --inproc``: run, write the outputs, print the table; the exit code."""
+def execute(args, s: sc.Scenario, out: Path, run: str, on_run=None) -> int:
+    """``shoal run --inproc``: run, write the outputs, print the table; the exit code
+    (``on_run(r)`` is called with the :class:`InprocRun` before it starts: the view)."""
     from . import report, scenarios
     from . import summary as sm
     from .progress import Progress, format_line
@@ -379,6 +380,8 @@ def execute(args, s: sc.Scenario, out: Path, run: str) -> int:
     tty = {"auto": None, "always": True, "never": False}[getattr(args, "progress", "auto")]
     bar = Progress(sys.stdout, tty)
     r = InprocRun(s, run, out, record=not getattr(args, "no_record", False))
+    if on_run is not None:
+        on_run(r)
 
     def progress(rr: InprocRun) -> None:
         wall = time.monotonic()
@@ -426,6 +429,13 @@ def execute(args, s: sc.Scenario, out: Path, run: str) -> int:
                                        t_heal=healed_at(s, r.state)))
         sm.write(out / "summary.json", summary)
         report.render_trajectories(summary, r.state, out / "trajectories.png")
+        if getattr(args, "video", False):  # as a multi-process run does (run.finish)
+            from . import video
+
+            try:
+                video.write(out / "replay.mp4", summary, r.state)
+            except ValueError as e:
+                print(f"warning: no video: {e}", file=sys.stderr)
         print(report.table(summary))
     except Exception as e:
         print(f"error: could not write the run's outputs: {type(e).__name__}: {e}",
@@ -441,5 +451,6 @@ def execute(args, s: sc.Scenario, out: Path, run: str) -> int:
         print(f"formation not complete: {r.end_reason}", file=sys.stderr)
         code = EXIT_NOT_CONVERGED
     print(f"outputs in {out}: summary.json, "
-          + ("run.mcap, " if r.recorder else "") + "trajectories.png (in-process run)")
+          + ("run.mcap, " if r.recorder else "") + "trajectories.png"
+          + (", replay.mp4" if (out / "replay.mp4").exists() else "") + " (in-process run)")
     return code

@@ -87,6 +87,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(deterministic, no zenoh, as fast as it can; docs/scaling.md)")
     p.add_argument("--no-record", action="store_true",
                    help="with --inproc: do not write run.mcap (large swarms)")
+    from .view import live
+
+    live.add_arguments(p)
 
 
 def rtf_arg(text: str) -> float | str:
@@ -674,7 +677,9 @@ def main(args) -> int:
             return EXIT_OK
         from . import inproc
 
-        return inproc.execute(args, s, out, run_name(s))
+        with _view(args, s) as view:
+            return view.code if view.code is not None else inproc.execute(
+                args, s, out, run_name(s), on_run=view.attach_inproc)
     tls = bool(getattr(args, "tls", False))
     if tls and args.no_acl:
         print("error: --tls needs access control (the router's key lives in DIR/auth): "
@@ -687,4 +692,13 @@ def main(args) -> int:
                           out, run_name(s), port,
                           acl=not args.no_acl, tls=tls))
         return EXIT_OK
-    return execute(args, s, out)
+    with _view(args, s) as view:
+        return view.code if view.code is not None else execute(
+            args, s, out, on_launch=view.attach_launch)
+
+
+def _view(args, s: sc.Scenario):
+    """The live view ``--view`` asks for (launch/view/live.py); ``.code`` 2 on a bad flag."""
+    from .view import live
+
+    return live.Session(args, s, run_name(s))
