@@ -496,7 +496,8 @@ class Launch:
         """Drain until every Rx the world says it published is recorded (at most
         ``timeout`` s): the world's report (world.json, written as it exits) counts them
         (``packets_delivered + duplicates``), so the record's end does not depend on how
-        fast a loaded router forwards the world's last samples.  Sets :attr:`tail`."""
+        fast a loaded router forwards the world's last samples.  Sets :attr:`tail`; a
+        record that still misses some is the run's failure (exit 1)."""
         if self.session is None or self.recorder is None:
             return
         from .recorder import rx_published, tail
@@ -508,9 +509,10 @@ class Launch:
                 time.sleep(0.01)
         self.tail = tail(report, kinds["Rx"], time.monotonic() - t0)
         got = self.tail["rx_recorded"]
-        if got < want:
-            self.progress.message(f"warning: the record misses {want - got} of the {want} Rx "
-                                  f"the world published (waited {timeout:g} s)")
+        if got < want:  # the world waits for the recorder (docs/sync.md): not in a healthy run
+            self.failure = self.failure or (
+                f"the record misses {want - got} of the {want} Rx the world published "
+                f"(waited {timeout:g} s)")
 
     def close_session(self) -> None:
         if self.session is not None:

@@ -25,6 +25,7 @@ def launch_with(tmp_path, traffic, arrivals):
     (tmp_path / "world.json").write_text(json.dumps({"traffic": traffic}))
     la = Launch.__new__(Launch)
     la.out, la.session, la.progress, la.tail = tmp_path, object(), Progress(), None
+    la.failure = None
     la.recorder = Recorder(tmp_path / "run.mcap")
     la.state = SimpleNamespace(by_kind=Counter())  # the run state counts what is recorded
     calls = iter(range(10**9))
@@ -47,16 +48,16 @@ def test_the_barrier_waits_for_every_rx_the_world_published(tmp_path):
     la._drain_world_tail(timeout=5.0)
     assert la.state.by_kind["Rx"] == 7  # no more than it needed
     assert la.tail["rx_published"] == la.tail["rx_recorded"] == 7
-    assert la.progress.messages == []
+    assert la.progress.messages == [] and la.failure is None
     la.recorder.close()
 
 
-def test_missing_rx_end_the_wait_with_a_warning(tmp_path):
+def test_missing_rx_end_the_wait_and_fail_the_run(tmp_path):
     la = launch_with(tmp_path, {"packets_delivered": 3, "duplicates": 0}, arrivals=10**9)
     la._drain_world_tail(timeout=0.2)
     assert la.tail["rx_recorded"] == 0 and la.tail["rx_published"] == 3
     assert 0.2 <= la.tail["waited_s"] < 2.0
-    assert "misses 3 of the 3 Rx" in la.progress.messages[0]
+    assert "misses 3 of the 3 Rx" in la.failure  # exit 1: it cannot happen in a healthy run
     la.recorder.close()
 
 
