@@ -373,8 +373,9 @@ class Loop:
         self.handle_inbound(timeout=0.02)
         self.handle_liveliness()
         waited = self.clock() - t0
-        if who:
-            self.limits.charge(f"vehicle {who[0]}", waited)
+        if who:  # shared by the vehicles it was for
+            for vid in who:
+                self.limits.charge(f"vehicle {vid}", waited / len(who))
             self.check_stalls(who, waited)
         else:
             self.limits.charge("recorder", waited)
