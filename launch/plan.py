@@ -5,7 +5,10 @@ columns ``id,x,y`` (extra columns are ignored; ``-`` reads standard input; the f
 from the extension, else from the first character) and prints, in the input's frame::
 
     {"slots": [{"ord", "x", "y", "parent"}], "assignment": [{"id", "ord", "d", "eta_deg"}],
-     "crossings", "total", "longest", "method", "pattern": {...}}
+     "crossings", "crossings_exact", "total", "longest", "method", "pattern": {...}}
+
+``crossings`` is counted up to ``--crossings-limit`` (10 000; 0 counts them all):
+``crossings_exact`` is false when the count stopped there (then it is a lower bound).
 
 ``parent`` is the parent slot's ord (null for the leader); ``eta_deg`` is the compass heading
 of the straight leg (0 = +x, counter-clockwise), ``d`` its length.  Bad input — an unreadable
@@ -27,9 +30,13 @@ from pathlib import Path
 import numpy as np
 
 from shoal.assign import METHODS, Plan, plan
+from shoal.geometry import count_crossings
 from shoal.pattern import make_pattern
 
 EXIT_BAD_INPUT = 2
+#: crossings counted at most (10^5 vehicles' TOLC legs cross ~6.6 x 10^7 times: counting
+#: them all takes minutes, the plan itself 0.2 s)
+CROSSINGS_LIMIT = 10_000
 
 
 class PositionsError(ValueError):
@@ -45,6 +52,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--assign", default="tolc", metavar="NAME",
                    help=f"assignment method: {', '.join(METHODS)} (tolc)")
     p.add_argument("--indent", type=int, default=None, help="pretty-print the JSON output")
+    p.add_argument("--crossings-limit", type=int, default=CROSSINGS_LIMIT, metavar="K",
+                   help=f"stop counting crossing legs at K ('crossings_exact': false); 0: "
+                        f"count them all, however long it takes ({CROSSINGS_LIMIT})")
 
 
 def _number(value, what: str) -> float:
@@ -147,14 +157,19 @@ def read_positions(path: str) -> tuple[list[int], np.ndarray]:
     return parse_positions(text, fmt)
 
 
-def plan_json(p: Plan, pattern_kind: str, d_e: float, phi_e_deg: float) -> dict:
-    """The printed document (input frame)."""
+def plan_json(p: Plan, points: np.ndarray, pattern_kind: str, d_e: float, phi_e_deg: float,
+              limit: int = 0) -> dict:
+    """The printed document (input frame); the legs ``points[i]`` -> its slot cross
+    ``crossings`` times, counted up to ``limit`` (0: all; ``crossings_exact`` says which)."""
+    goals = p.slots[[p.ord_of[v] for v in p.ids]]
+    crossings = count_crossings(points, goals, limit=limit or None)
     return {
         "slots": [{"ord": o, "x": float(x), "y": float(y), "parent": p.parent[o]}
                   for o, (x, y) in enumerate(p.slots.tolist())],
         "assignment": [{"id": int(v), "ord": p.ord_of[v], "d": p.legs[v][0],
                         "eta_deg": p.legs[v][1]} for v in p.ids],
-        "crossings": p.crossings,
+        "crossings": crossings,
+        "crossings_exact": not limit or crossings < limit,
         "total": p.total,
         "longest": p.longest,
         "method": p.method,
@@ -178,11 +193,15 @@ def main(args: argparse.Namespace) -> int:
         _check_parameters(args)
         pattern = make_pattern(args.pattern, args.d_e, args.phi_e)
         ids, points = read_positions(args.positions)
-        result = plan(ids, points, pattern, args.assign)
+        if args.crossings_limit < 0:
+            raise PositionsError(f"--crossings-limit must be >= 0, got {args.crossings_limit}")
+        result = plan(ids, points, pattern, args.assign, crossings=False)
     except ValueError as e:          # PositionsError and the core's named errors
         print(f"shoal plan: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    json.dump(plan_json(result, args.pattern, args.d_e, args.phi_e), sys.stdout,
+    json.dump(plan_json(result, points, args.pattern, args.d_e, args.phi_e,
+                        args.crossings_limit),
+              sys.stdout,
               indent=args.indent)
     sys.stdout.write("\n")
     return 0

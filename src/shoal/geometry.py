@@ -37,6 +37,8 @@ REL_EPS = 1e-9
 CHUNK = 2_000_000
 #: below this many legs the all-pairs check is faster than the grid
 SMALL = 48
+#: count_crossings with a limit: pair checks of the prefix pass, at most, and per chunk
+PREFIX_BUDGET, PREFIX_CHUNK = 20_000_000, 1_000_000
 
 
 def _cross(ux, uy, vx, vy):
@@ -243,17 +245,40 @@ def _candidates(s, g, dirty, eps, grid):
     yield from SegmentGrid(s, g, eps).pairs(dirty)
 
 
-def count_crossings(starts: np.ndarray, goals: np.ndarray, grid: bool | None = None) -> int:
+def count_crossings(starts: np.ndarray, goals: np.ndarray, grid: bool | None = None,
+                    limit: int | None = None) -> int:
     """Exact number of crossing pairs of legs ``starts[i] -> goals[i]`` (module doc).
 
     Grid-indexed: the work grows with the number of leg pairs passing through a common
-    cell, not with n^2 (``grid=False`` forces the all-pairs check, ``True`` the grid)."""
+    cell, not with n^2 (``grid=False`` forces the all-pairs check, ``True`` the grid).
+    ``limit``: stop counting once ``limit`` crossings are found and return ``limit`` (the
+    count is then a lower bound: ``shoal plan`` at 10^5 vehicles has ~10^8 of them)."""
     s = np.asarray(starts, dtype=float).reshape(-1, 2)
     g = np.asarray(goals, dtype=float).reshape(-1, 2)
     if s.shape != g.shape:
         raise ValueError(f"starts {s.shape} and goals {g.shape} differ in shape")
     eps = extent_eps(s, g)
+    if limit is not None and _prefix_reaches(s, g, eps, limit):
+        return int(limit)
     total = 0
     for i, j in _candidates(s, g, None, eps, grid):
         total += int(np.count_nonzero(legs_cross(s[i], g[i], s[j], g[j], eps)))
+        if limit is not None and total >= limit:
+            return int(limit)
     return total
+
+
+def _prefix_reaches(s, g, eps, limit: int, budget: int = PREFIX_BUDGET) -> bool:
+    """Do the first legs, each checked against all later ones (at most ``budget`` pair
+    checks), cross ``limit`` times already?  Where crossings are dense (long TOLC legs
+    at 10^5 vehicles) this answers in a fraction of a second, before the grid is built."""
+    n, found, done, i = len(s), 0, 0, 0
+    while i < n - 1 and done < budget:
+        rows = max(1, min(n - 1 - i, PREFIX_CHUNK // max(1, n - i)))
+        a = np.repeat(np.arange(i, i + rows), [n - 1 - k for k in range(i, i + rows)])
+        b = np.concatenate([np.arange(k + 1, n) for k in range(i, i + rows)])
+        found += int(np.count_nonzero(legs_cross(s[a], g[a], s[b], g[b], eps)))
+        if found >= limit:
+            return True
+        done, i = done + len(a), i + rows
+    return False

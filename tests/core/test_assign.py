@@ -358,3 +358,13 @@ def test_longest_leg_floor_is_a_lower_bound_reached_by_nothing_shorter(seed, n, 
                         rel_tol=1e-12, abs_tol=1e-12)
     for method in METHODS:
         assert floor <= plan(ids, pts, PATTERN, method).longest * (1 + 1e-12) + 1e-12
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_crossing_count_with_a_limit_is_the_exact_count_capped_at_it(seed):
+    rng = np.random.default_rng(seed)
+    for n in (10, 60, 400):
+        s, g = rng.uniform(0, 10, (n, 2)), rng.uniform(0, 10, (n, 2))
+        full = count_crossings(s, g)
+        for limit in (1, max(1, full // 2), full, full + 1, 10**9):
+            assert count_crossings(s, g, limit=limit) == min(full, limit)
