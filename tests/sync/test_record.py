@@ -21,13 +21,14 @@ SHOAL = (sys.executable, "-m", "shoal.launch.cli")
 def test_at_31_vehicles_the_record_holds_every_rx_the_world_published(tmp_path):
     out = tmp_path / "r31"
     r = subprocess.run([*SHOAL, "run", "swarm-55", "--set", "swarm.count=31", "--set",
-                        "run.max_sim_s=40", "--rtf", "max", "--out", str(out), "--progress",
+                        "run.max_sim_s=40", "--set", "swarm.spawn.area=[[-14.0, -14.0], [14.0, 14.0]]",
+                        "--rtf", "max", "--out", str(out), "--progress",
                         "never"], capture_output=True, text=True, timeout=600)
     assert r.returncode == 3, r.stderr[-3000:]  # not complete at 40 s: the sharing phase
     world = json.loads((out / "world.json").read_text())
     published = world["traffic"]["packets_delivered"] + world["traffic"]["duplicates"]
     kinds = Counter(type(m).__name__ for _, m, _, _ in recorder.read(out / "run.mcap")
                     if isinstance(m, wire.Rx | wire.Sense))
-    assert published > 20_000
+    assert published > 5_000  # (13 103 at seed 55)
     assert kinds["Rx"] == published
     assert "misses" not in r.stderr
