@@ -121,3 +121,4 @@ def test_a_hung_vehicle_is_declared_stalled_and_the_swarm_goes_on(tmp_path):
     assert 1.0 <= stalled[0]["waited_s"] < 3.0
     assert "vehicle 4 stalled" in (out / "logs" / "world.err").read_text()
     assert s["world"]["sim_s"] > stalled[0]["t"]  # the world went on
+    assert s["converged"] and p.returncode == 0, stderr[-2000:]  # and the swarm completed
