@@ -1,16 +1,16 @@
 """``shoal world``: the world's Zenoh adapter around the sans-IO ``World`` (docs/zenoh.md).
 
 The adapter owns everything the pure world must not: the zenoh session, the wall clock
-(pacing to ``run.rtf``) and signals.  Per step it drains the inbound FIFO channels
-(``agent/*/cmd``, ``agent/*/tx``, ``ctl``, liveliness), hands the raw bytes to
-``World.handle``, calls ``World.step()`` and publishes what it returns, then sleeps until
-``wall >= t_sim / rtf`` (behind schedule it runs flat out and the Clock reports the achieved
-real-time factor).  No callback does work: every subscriber is a ``FifoChannel`` drained with
-``try_recv()`` in the loop (ZENOH-NOTES.md).
+and signals.  The loop (``world/loop.py``) steps the world through the sim-time barrier
+(docs/sync.md): it waits until every vehicle's outputs for the next step are in, applies
+them, steps, publishes the step's messages and the vehicles' Step marks, and sleeps only to
+keep under the ``run.rtf`` cap.  No callback does work: ``cmd``, ``tx`` and ``ack`` go from
+zenoh's callbacks into one queue the loop blocks on; ``ctl`` and liveliness are
+``FifoChannel`` s drained with ``try_recv()``.
 
 Lifecycle: connect (exit 3 if the router cannot be reached), declare, print ``world ready``
 (flushed), wait for ``Ctl(cmd="start")`` (or ``--autostart``), run until ``Ctl stop``,
-SIGTERM/SIGINT or ``run.max_sim_s``; write ``DIR/world.json`` when ``--out`` is given; exit 0.
+SIGTERM/SIGINT, ``run.max_sim_s`` or the formation complete (unless ``--no-auto-stop``); write ``DIR/world.json`` when ``--out`` is given; exit 0.
 Exit 2: bad arguments or scenario.
 """
 
@@ -22,16 +22,14 @@ import json
 import os
 import queue
 import sys
-import time
-from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
 import msgspec
-from shoal.launch.signals import StopFlag, stop_on_signals
-from shoal.world import barrier
+from shoal.launch.signals import stop_on_signals
+from shoal.world.loop import Limits, Loop, Pacer  # noqa: F401 (the loop's, re-exported)
 
-from shoal import formation, keys, wire, zconf
+from shoal import keys, wire, zconf
 from shoal import scenario as sc
 from shoal.scenario_io import load as load_scenario
 
@@ -41,8 +39,6 @@ FIFO_CAPACITY = 10_000
 MAX_INBOUND_PER_STEP = 20_000
 #: keys whose samples must never be dropped by zenoh (the channel's loss is the only loss)
 BLOCKING_KINDS = ("sense", "rx", "event")
-#: world messages the recorder may be behind before the world waits for it
-RECORD_WINDOW = 50_000
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -70,31 +66,6 @@ def world_factory(spec: str):
     if cls is None:
         raise ImportError(f"{modname} has no {name or 'World'}")
     return cls
-
-
-# ------------------------------------------------------------------ pacing
-class Pacer:
-    """Sleep until ``wall - wall0 >= t_sim / rtf`` (``rtf`` a cap; ``inf``: never sleep);
-    report the achieved real-time factor."""
-
-    def __init__(self, rtf: float, clock=time.monotonic, sleep=time.sleep):
-        self.rtf, self.clock, self.sleep = rtf, clock, sleep
-        self.wall0 = clock()
-
-    def elapsed(self) -> float:
-        return self.clock() - self.wall0
-
-    def wait(self, t_sim: float) -> float:
-        """Sleep while ahead of the cap; the seconds slept."""
-        ahead = t_sim / self.rtf - self.elapsed()
-        if ahead > 0:
-            self.sleep(ahead)
-            return ahead
-        return 0.0
-
-    def achieved(self, t_sim: float) -> float:
-        wall = self.elapsed()
-        return t_sim / wall if wall > 0 else 0.0
 
 
 # ------------------------------------------------------------------ the zenoh side
@@ -174,393 +145,6 @@ class Bus:
             if vid.isdigit():
                 out.append((int(vid), s.kind == self.zenoh.SampleKind.PUT))
         return out
-
-
-# ------------------------------------------------------------------ the loop
-class Loop:
-    """Drives one World over one Bus through the sim-time barrier (world/barrier.py);
-    keeps the adapter's own counters for world.json."""
-
-    def __init__(self, world, bus: Bus, scenario: sc.Scenario, run: str,
-                 stop: StopFlag, pacer_factory=Pacer, auto_stop: bool = True,
-                 clock=time.monotonic):
-        self.world, self.bus, self.scenario, self.run = world, bus, scenario, run
-        self.stop, self.pacer_factory, self.clock = stop, pacer_factory, clock
-        self.auto_stop = auto_stop
-        self.pacer: Pacer | None = None
-        self.barrier = barrier.Barrier(world.ids, scenario.world.dt,
-                                       sc.reaction_steps(scenario))
-        if scenario.run.sync == "none":  # nobody is waited for (docs/sync.md)
-            for vid in self.barrier.peers:
-                self.barrier.set_state(vid, barrier.STALLED)
-        self.sched = sorted((f for f in scenario.faults if f.kind in barrier.PROCESS_FAULTS),
-                            key=lambda f: f.at_s)
-        self.paused_until: dict[int, float] = {}
-        self.restarting: dict[int, bool] = {}  # vid -> its old token has gone
-        self.limits = Limits()
-        self.stalled: list[dict] = []
-        self.foreign: dict[str, int] = defaultdict(int)
-        self.recorded: int | None = None  # world messages the recorder has (None: none)
-        self.drops: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
-        self.received: dict[str, int] = defaultdict(int)
-        self.appeared: list[dict] = []
-        self.vanished: list[dict] = []
-        self.faults: list[dict] = []
-        self.started = self.stopped = False
-        self.stop_reason = ""
-
-    # -- inbound
-    def handle_controls(self) -> None:
-        for data in self.bus.controls():
-            self.received["ctl"] += 1
-            try:
-                ctl = wire.decode(data, wire.Ctl)
-            except wire.WireError as e:
-                self.drops["ctl"][e.reason] += 1
-                continue
-            if ctl.cmd == "start":
-                self.started = True
-            elif ctl.cmd == "stop":
-                self.stopped, self.stop_reason = True, "ctl"
-            else:
-                self.apply_fault(ctl.fault)
-
-    def apply_fault(self, fault) -> None:
-        try:
-            if not isinstance(fault, dict):
-                raise ValueError("Ctl fault without a fault table")
-            self.world.apply_fault(fault)
-        except Exception as e:  # a bad fault from the bus must not kill the world
-            self.drops["ctl"]["bad_fault"] += 1
-            print(f"shoal world: fault {fault!r} refused: {e}", file=sys.stderr)
-            return
-        self.faults.append({"t": float(self.world.t), **fault})
-
-    def handle_inbound(self, timeout: float = 0.0) -> int:
-        """Hand what arrived to the barrier (or, before the clock runs, nowhere)."""
-        got = self.bus.inbound(timeout)
-        for kind, key, data in got:
-            self.received[kind] += 1
-            if kind == "rec":
-                self._recorded(data)
-                continue
-            parsed = keys.parse_sync(key) if kind == keys.SYNC_KIND_OUT else keys.parse_agent(key)
-            if parsed is None or parsed[1] != kind:
-                self.drops[kind]["bad_key"] += 1
-                continue
-            if kind == keys.SYNC_KIND_OUT:
-                self._ack(parsed[0], data)
-            else:
-                self._output(int(parsed[0]), kind, data)
-        return len(got)
-
-    def _output(self, vid: int, kind: str, data: bytes) -> None:
-        """A Cmd / Tx: one that does not decode goes to the world at once (which drops and
-        counts it, as ever); a valid one waits in the barrier for its step if it is the
-        next of its vehicle's numbering; anything else on its key is not from the vehicle's
-        process (a fuzzer's packet): counted as foreign, and it takes effect at once."""
-        try:
-            msg = wire.decode_from(data, wire.Cmd if kind == "cmd" else wire.Tx, vid)
-        except wire.WireError:
-            self.world.handle(vid, kind, data)
-            return
-        peer = self.barrier.peers.get(vid)
-        if peer is not None and peer.state == barrier.STALLED:  # not waited for: at once
-            self.world.handle(vid, kind, data)
-            peer.taken(kind)
-        elif not self.barrier.expects(vid, kind, msg.seq):
-            self.foreign[kind] += 1  # not its vehicle's process (a fuzzer, a replay)
-            self.world.handle(vid, kind, data)
-        else:
-            self.barrier.output(vid, kind, data)
-
-    def _ack(self, vid: int, data: bytes) -> None:
-        try:
-            ack = wire.decode_from(data, wire.Ack, vid)
-        except wire.WireError as e:
-            self.drops["ack"][e.reason] += 1
-            return
-        if vid not in self.barrier.peers:
-            self.drops["ack"]["invalid"] += 1
-            return
-        for st in self.barrier.ack(vid, ack, self.world.steps):
-            self.bus.publish(keys.sync(self.run, vid, keys.SYNC_KIND_IN), st, sync=True)
-
-    def _recorded(self, data: bytes) -> None:
-        try:
-            self.recorded = wire.decode(data, wire.Recorded).world_msgs
-        except wire.WireError as e:
-            self.drops["rec"][e.reason] += 1
-
-    def handle_liveliness(self) -> None:
-        for vid, alive in self.bus.liveliness():
-            rec = {"vehicle": vid, "t": float(self.world.t)}
-            (self.appeared if alive else self.vanished).append(rec)
-            peer = self.barrier.peers.get(vid)
-            if peer is None:
-                continue
-            if vid in self.restarting:
-                if not alive:
-                    self.restarting[vid] = True
-                elif self.restarting[vid]:  # the new process is up: wait for it from now on
-                    del self.restarting[vid]
-                    self.barrier.reincarnate(vid)
-                continue
-            if not alive and peer.state not in (barrier.DEAD,):
-                # a death no fault scheduled: nondeterministic by nature (docs/sync.md)
-                self.event("vanished", {"vehicle": vid})
-                self.world.link_lost(vid)
-                self.barrier.set_state(vid, barrier.DEAD)
-
-    def event(self, kind: str, detail: dict) -> None:
-        self.bus.publish(keys.world(self.run, "event"),
-                         wire.Event(t=float(self.world.t), kind=kind, detail=detail))
-
-    # -- the barrier
-    def process_faults(self) -> bool:
-        """Scheduled kill / restart / pause due now, and pauses that end now (as the
-        in-process runner).  False while a vehicle concerned has not acknowledged every
-        step it was sent (it must be where the in-process vehicle is when it is hit)."""
-        t, step = self.world.t, self.world.steps
-        for vid, until in sorted(self.paused_until.items()):
-            if until <= t + 1e-9:
-                del self.paused_until[vid]
-                self.resume(vid, step)
-        while self.sched and self.sched[0].at_s <= t + 1e-9:
-            f = self.sched[0]
-            vid = int(f.vehicle)
-            p = self.barrier.peers[vid]
-            if p.state == barrier.SYNC and (p.unacked or p.acks):
-                return False
-            self.sched.pop(0)
-            if p.state == barrier.DEAD and f.kind == "restart":  # a dead one comes back
-                self.barrier.set_state(vid, barrier.RESTARTING)
-                self.restarting[vid] = True  # its old token is gone already
-            elif p.state == barrier.DEAD:
-                continue
-            elif f.kind in ("kill", "restart"):
-                self.barrier.set_state(vid, barrier.DEAD if f.kind == "kill"
-                                       else barrier.RESTARTING)
-                self.world.link_lost(vid)
-                if f.kind == "restart":
-                    self.restarting[vid] = False
-            elif f.kind == "pause":
-                self.barrier.set_state(vid, barrier.PAUSED)
-                self.paused_until[vid] = t + float(f.duration_s or 0.0)
-            self.faults.append({"t": t, "kind": f.kind, "vehicle": vid, "source": "world"})
-            self.event("fault", {"kind": f.kind, "vehicle": vid, "source": "world"})
-        return not self.restarting
-
-    def resume(self, vid: int, step: int) -> None:
-        """A pause ends: what the vehicle was sent meanwhile, then one Step for it all."""
-        p = self.barrier.peers[vid]
-        p.state = barrier.SYNC
-        held, p.held = p.held, []
-        for key, msg in held:
-            self.bus.publish(key, msg)
-            self.barrier.sent(vid, "sense" if type(msg) is wire.Sense else "rx")
-        self.bus.publish(keys.sync(self.run, vid, keys.SYNC_KIND_IN),
-                         self.barrier._mark(p, step), sync=True)
-        self.event("resume", {"vehicle": vid})
-
-    def wait_barrier(self, k: int) -> bool:
-        """Block (briefly) while a vehicle or the recorder holds state ``k`` back; True
-        when the world may step.  Charges the wait to whoever it was for."""
-        who = self.barrier.waiting_for(k)
-        if not who and not self.recorder_behind():
-            return True
-        t0 = self.clock()
-        self.handle_inbound(timeout=0.02)
-        self.handle_liveliness()
-        waited = self.clock() - t0
-        if who:  # shared by the vehicles it was for
-            for vid in who:
-                self.limits.charge(f"vehicle {vid}", waited / len(who))
-            self.check_stalls(who, waited)
-        else:
-            self.limits.charge("recorder", waited)
-        return False
-
-    def recorder_behind(self) -> bool:
-        return self.recorded is not None and \
-            self.bus.published - self.recorded > RECORD_WINDOW
-
-    def check_stalls(self, who: list[int], waited: float) -> None:
-        """A vehicle that keeps the world waiting past ``run.stall_grace_s`` is declared
-        stalled: shown, counted, and no longer waited for."""
-        grace = self.scenario.run.stall_grace_s
-        for vid in who:
-            p = self.barrier.peers[vid]
-            p.waited = getattr(p, "waited", 0.0) + waited
-            if p.waited > grace:
-                self.barrier.set_state(vid, barrier.STALLED)
-                self.stalled.append({"vehicle": vid, "t": float(self.world.t),
-                                     "waited_s": p.waited})
-                self.event("stalled", {"vehicle": vid, "waited_s": round(p.waited, 3)})
-                print(f"shoal world: vehicle {vid} stalled (no answer for {p.waited:.1f} s "
-                      f"of wall time at t={self.world.t:.2f}); going on without it",
-                      file=sys.stderr, flush=True)
-        for p in self.barrier.peers.values():
-            if p.vid not in who:
-                p.waited = 0.0
-
-    def apply_due(self) -> None:
-        """The vehicles' outputs that take effect at this state, in (id, order) order."""
-        for vid, kind, data in self.barrier.take_due(self.world.steps):
-            if kind == "status":
-                self.barrier.peers[vid].status = data
-                continue
-            try:
-                self.world.handle(vid, kind, data)
-            except Exception as e:  # World.handle promises not to raise; never die of input
-                self.drops[kind]["error"] += 1
-                print(f"shoal world: {kind} from vehicle {vid} raised {e!r}", file=sys.stderr)
-
-    def complete(self) -> bool:
-        """The formation is complete by the Statuses in effect, every fault healed."""
-        if self.sched or self.paused_until or self.restarting or \
-                self.world.t + 1e-9 < sc.settle_time(self.scenario):
-            return False
-        peers = self.barrier.peers
-        live = {v for v, p in peers.items() if p.state != barrier.DEAD}
-        return formation.complete({v: peers[v].status for v in live}, live)
-
-    # -- outbound
-    def publish_step(self, outbound) -> None:
-        """One step's messages (held for a paused vehicle), then the Step marks."""
-        rtf = self.pacer.achieved(self.world.t) if self.pacer else 0.0
-        peers, touched = self.barrier.peers, set()
-        for key, msg in outbound:
-            dst = getattr(msg, "dst", None)
-            if dst is not None:
-                p = peers.get(int(dst))
-                if p is not None and p.state == barrier.PAUSED:
-                    p.held.append((key, msg))
-                    continue
-                if p is not None and p.state in (barrier.SYNC, barrier.STALLED):
-                    self.barrier.sent(p.vid, "sense" if type(msg) is wire.Sense else "rx")
-                    touched.add(p.vid)
-            elif isinstance(msg, wire.Clock):
-                msg = msgspec.structs.replace(msg, rtf=min(rtf, 1e6),
-                                              limit=self.limits.current())
-            self.bus.publish(key, msg)
-        for st in self.barrier.steps_to_send(self.world.steps, touched):
-            self.bus.publish(keys.sync(self.run, st.dst, keys.SYNC_KIND_IN), st, sync=True)
-
-    # -- phases
-    def wait_for_start(self, autostart: bool) -> None:
-        self.started = autostart
-        while not (self.started or self.stopped or self.stop.is_set()):
-            self.handle_controls()
-            self.handle_inbound()
-            self.handle_liveliness()
-            self.stop.wait(0.01)
-
-    def run_clock(self) -> None:
-        if self.stopped or self.stop.is_set():
-            self.stop_reason = self.stop_reason or "signal"
-            return
-        self.pacer = self.pacer_factory(sc.rtf_cap(self.scenario))
-        self.event("start", {})
-        max_t = self.scenario.run.max_sim_s
-        while True:
-            self.handle_controls()
-            if self.stopped:
-                break
-            if self.stop.is_set():
-                self.stop_reason = "signal"
-                break
-            self.handle_inbound()
-            self.handle_liveliness()
-            if not self.process_faults() or not self.wait_barrier(self.world.steps):
-                continue
-            self.apply_due()
-            if self.auto_stop and self.complete():
-                self.stop_reason = "complete"
-                break
-            if self.world.t >= max_t - 1e-9:
-                self.stop_reason = "max_sim_s"
-                break
-            t0 = self.clock()
-            self.publish_step(self.world.step())
-            self.limits.charge("world", self.clock() - t0)
-            self.limits.charge("rtf cap", self.pacer.wait(self.world.t))
-        self.end_barrier()
-        self.event("stop", {"reason": self.stop_reason})
-
-    def end_barrier(self) -> None:
-        """Before the world exits: every vehicle has handled every step it was sent (so
-        what it published is on the bus, as in-process), at most ``stall_grace_s``; what a
-        paused vehicle was held is published (it is part of the record)."""
-        deadline = self.clock() + self.scenario.run.stall_grace_s
-        while self.barrier.all_acked() and self.clock() < deadline and not self.stop.is_set():
-            self.handle_inbound(timeout=0.02)
-        for p in self.barrier.peers.values():
-            for key, msg in p.held:
-                self.bus.publish(key, msg)
-            p.held = []
-
-    def report(self) -> dict:
-        finish = getattr(self.world, "finish", None)
-        if callable(finish):
-            finish()
-        rep = dict(self.world.report())
-        drops = {k: dict(v) for k, v in (rep.get("drops") or {}).items()}
-        for kind, reasons in self.drops.items():
-            for reason, n in reasons.items():
-                drops.setdefault(kind, {})
-                drops[kind][reason] = drops[kind].get(reason, 0) + n
-        rep["drops"] = drops
-        wall = self.pacer.elapsed() if self.pacer else 0.0
-        rep.update({
-            "run": self.run, "sim_s": float(self.world.t), "steps": int(self.world.steps),
-            "wall_s": wall, "rtf_target": self.scenario.run.rtf,
-            "rtf_achieved": self.pacer.achieved(self.world.t) if self.pacer else 0.0,
-            "stop_reason": self.stop_reason,
-            "bus": {"received": dict(self.received), "published": self.bus.published,
-                    "sync_published": self.bus.sync_published},
-            "liveliness": {"appeared": self.appeared, "vanished": self.vanished},
-            "ctl_faults": self.faults,
-            "sync": {"limits_s": self.limits.totals(), "limited_by": self.limits.top(),
-                     "stalled": self.stalled, "ignored": self.barrier.ignored,
-                     "foreign": dict(self.foreign),
-                     "reaction_steps": self.barrier.r},
-        })
-        return rep
-
-
-class Limits:
-    """Wall seconds charged to what held the world back: "world" (stepping and publishing),
-    "rtf cap" (sleeping to the cap), "vehicle N", "recorder"; :meth:`current` is the top
-    one over the last second, for the Clock."""
-
-    def __init__(self, window_s: float = 1.0):
-        self.total: dict[str, float] = defaultdict(float)
-        self.recent: dict[str, float] = defaultdict(float)
-        self.window_s, self._acc, self._current = window_s, 0.0, ""
-
-    def charge(self, who: str, seconds: float) -> None:
-        if seconds <= 0:
-            return
-        self.total[who] += seconds
-        self.recent[who] += seconds
-        self._acc += seconds
-        if self._acc >= self.window_s:
-            self._current = max(self.recent, key=self.recent.get)
-            self.recent.clear()
-            self._acc = 0.0
-
-    def current(self) -> str:
-        return self._current or (max(self.recent, key=self.recent.get) if self.recent else "")
-
-    def totals(self) -> dict[str, float]:
-        return {k: round(v, 4) for k, v in sorted(self.total.items(), key=lambda kv: -kv[1])}
-
-    def top(self) -> str:
-        vehicles = sum(v for k, v in self.total.items() if k.startswith("vehicle"))
-        groups = {"world": self.total.get("world", 0.0), "rtf cap": self.total.get("rtf cap", 0.0),
-                  "recorder": self.total.get("recorder", 0.0), "vehicles": vehicles}
-        return max(groups, key=groups.get) if any(groups.values()) else ""
 
 
 def write_report(out_dir: str | os.PathLike, report: dict) -> Path:
