@@ -27,7 +27,7 @@ import threading
 import time
 
 import msgspec
-from shoal.launch.signals import StopFlag, stop_on_signals
+from shoal.launch.signals import StopFlag, main_thread_only, stop_on_signals
 
 from shoal import keys, wire, zconf
 from shoal import scenario as sc
@@ -187,14 +187,16 @@ def main(args: argparse.Namespace) -> int:
         print(f"shoal agent: {e}", file=sys.stderr)
         return EXIT_USAGE
     stop = stop_on_signals()
-    import zenoh
+    with main_thread_only():  # zenoh's threads must not take our SIGTERM
+        import zenoh
 
-    session = zconf.open_session(zenoh, args, f"shoal agent {args.id}")
+        session = zconf.open_session(zenoh, args, f"shoal agent {args.id}")
     if session is None:
         return EXIT_CONNECT
     agent = None
     try:
-        agent = Agent(zenoh, session, args.run, args.id, scenario)
+        with main_thread_only():
+            agent = Agent(zenoh, session, args.run, args.id, scenario)
         print(f"agent {args.id} ready", flush=True)
         try:
             agent.loop(stop)

@@ -13,6 +13,7 @@ import faulthandler
 import signal
 import sys
 import time
+from contextlib import contextmanager
 
 
 class StopFlag:
@@ -40,6 +41,21 @@ def stop_on_signals(sigs=(signal.SIGTERM, signal.SIGINT)) -> StopFlag:
     for sig in sigs:
         signal.signal(sig, flag.set)
     return flag
+
+
+@contextmanager
+def main_thread_only(sigs=(signal.SIGTERM, signal.SIGINT)):
+    """Threads started inside (zenoh's runtime, its callbacks) block ``sigs``, so the kernel
+    delivers them to the main thread.  A process-directed signal may otherwise land on any
+    thread; landing on one of zenoh's, it left the main thread blocked in a queue's timed
+    wait never told (CPython checks for a signal where it arrived): an agent ignored its
+    SIGTERM for 10 s and was SIGKILLed at the end of a run.  The main thread's own mask is
+    restored on exit (a signal that came meanwhile is delivered then)."""
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def exit_on_term() -> None:

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import msgspec
-from shoal.launch.signals import stop_on_signals
+from shoal.launch.signals import main_thread_only, stop_on_signals
 from shoal.world.loop import Limits, Loop, Pacer  # noqa: F401 (the loop's, re-exported)
 
 from shoal import keys, wire, zconf
@@ -190,13 +190,16 @@ def main(args: argparse.Namespace) -> int:
         print(f"shoal world: {e}", file=sys.stderr)
         return EXIT_USAGE
     stop = stop_on_signals()
-    import zenoh
+    with main_thread_only():  # zenoh's threads must not take our SIGTERM
+        import zenoh
 
-    session = zconf.open_session(zenoh, args, "shoal world")
+        session = zconf.open_session(zenoh, args, "shoal world")
     if session is None:
         return EXIT_CONNECT
     with session:
-        loop = Loop(world, Bus(zenoh, session, args.run), scenario, args.run, stop,
+        with main_thread_only():
+            bus = Bus(zenoh, session, args.run)
+        loop = Loop(world, bus, scenario, args.run, stop,
                     auto_stop=not getattr(args, "no_auto_stop", False))
         print("world ready", flush=True)
         loop.wait_for_start(args.autostart)

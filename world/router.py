@@ -19,7 +19,7 @@ import subprocess
 import sys
 import time
 
-from shoal.launch.signals import stop_on_signals
+from shoal.launch.signals import main_thread_only, stop_on_signals
 from shoal.world import acl
 
 from shoal import zconf
@@ -99,7 +99,8 @@ def main(args: argparse.Namespace) -> int:
         print(f"shoal router: bad configuration: {e}", file=sys.stderr)
         return EXIT_USAGE
     try:
-        session = zenoh.open(conf)
+        with main_thread_only():  # zenoh's threads must not take our SIGTERM
+            session = zenoh.open(conf)
     except zenoh.ZError as e:
         print(f"shoal router: cannot listen on {', '.join(args.listen)}: {e}", file=sys.stderr)
         return EXIT_LISTEN

@@ -88,3 +88,31 @@ def test_a_sigterm_while_the_interpreter_finalizes_does_not_kill_a_shoal_command
             break
     p.stdout.read()
     assert p.wait(timeout=30) == rc
+
+
+@pytest.mark.system
+def test_zenohs_threads_block_sigterm_so_the_main_thread_gets_it():
+    """Inside main_thread_only a session's threads inherit a mask that blocks SIGTERM and
+    SIGINT (read from /proc: the property, not a race), and the main thread's is back."""
+    code = r"""
+import os, re, signal, threading
+from shoal.launch.signals import main_thread_only
+with main_thread_only():
+    import zenoh
+    c = zenoh.Config()
+    c.insert_json5("mode", '"peer"')
+    c.insert_json5("scouting/multicast/enabled", "false")
+    s = zenoh.open(c)
+def blocked(task):
+    text = open(f"/proc/self/task/{task}/status").read()
+    mask = int(re.search(r"SigBlk:\s*([0-9a-f]+)", text).group(1), 16)
+    return {sig for sig in (signal.SIGTERM, signal.SIGINT) if mask >> (sig - 1) & 1}
+main = threading.get_native_id()
+others = [t for t in os.listdir("/proc/self/task") if int(t) != main]
+print(len(others), all(blocked(t) == {signal.SIGTERM, signal.SIGINT} for t in others),
+      blocked(main) == set())
+s.close()
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    n, others_blocked, main_free = r.stdout.split()
+    assert int(n) > 0 and others_blocked == "True" and main_free == "True", r.stderr
