@@ -25,15 +25,22 @@ heading bias).  Compass white noise is taken as filtered out by the firmware.
 
 Movement error models (``[noise] move``):
 
-* ``paper`` — the paper's delta_move: for each ``Go`` a factor g ~ U(1 - move_frac,
-  1 + move_frac) is drawn and the dead-reckoning scale is 1/g, so the true distance
-  covered is g * d.
+* ``paper`` — the paper's delta_move as printed ("the image and movement errors are within
+  +-10 % of d_e and phi_e"): for each ``Go`` of length d a distance error
+  u ~ U(-move_frac, move_frac) x d_e and a heading error w ~ U(-move_frac, move_frac) x
+  phi_e are drawn; the dead-reckoning scale is d / max(d + u, 0), so the true distance
+  covered is d + u (never negative), and the firmware steers the leg w off its heading
+  (like a heading bias for that leg; turns and holds are not affected).
+* ``relative`` — each ``Go``'s length times g ~ U(1 - move_frac, 1 + move_frac): the
+  dead-reckoning scale is 1/g, so the true distance covered is g * d, no heading error
+  (shoal's reading; this model was called ``paper`` before #15).
 * ``physical`` — per hull, drawn once: a dead-reckoning scale error ~ N(1, speed_scale_sd)
   and a heading bias ~ N(0, heading_bias_deg) (heading_bias_deg read as the spread of the
   per-hull bias; docs/world.md).
 
-The odometry in ``Sense`` is the same dead-reckoning sensor (same scale), so a vehicle
-cannot undo the movement error from its own odometry.
+The odometry in ``Sense`` is the same dead-reckoning sensor (same scale; with ``paper``, the
+leg's heading error hidden too), so a vehicle cannot undo the movement error from its own
+odometry.
 """
 
 import math
@@ -74,6 +81,7 @@ class Autopilots:
         self.dt = s.world.dt
         self.blocked_after = s.vehicle.blocked_after_s
         self.noise = s.noise
+        self.d_e, self.phi_e = s.pattern.d_e, math.radians(s.pattern.phi_e_deg)
         self.mode = np.full(n, IDLE)
         self.seq = np.zeros(n, dtype=np.int64)
         self.state = ["idle"] * n
@@ -111,13 +119,27 @@ class Autopilots:
         elif isinstance(action, wire.Go):
             self.target[k] = math.radians(action.heading_deg)
             self.goal[k] = action.distance_m
-            if self.noise.move == "paper":
+            if self.noise.move == "relative":
                 g = self.rngs[k].uniform(1.0 - self.noise.move_frac, 1.0 + self.noise.move_frac)
                 self.scale[k] = 1.0 / g
+            elif self.noise.move == "paper":
+                self._paper_leg_error(k, action.distance_m)
             self.mode[k], self.state[k] = GO_TURN, "running"
         else:  # pragma: no cover - the world filters actions
             raise TypeError(f"not a motion primitive: {action!r}")
+        if self.noise.move == "paper" and not isinstance(action, wire.Go):
+            self.heading_bias[k] = 0.0  # the heading error is the leg's only
         self.changed.add(k)
+
+    def _paper_leg_error(self, k: int, d: float) -> None:
+        """``noise.move = "paper"``: this leg's distance error within +-move_frac x d_e and
+        heading error within +-move_frac x phi_e (module doc), both uniform."""
+        f = self.noise.move_frac
+        u = self.rngs[k].uniform(-f, f) * self.d_e
+        w = self.rngs[k].uniform(-f, f) * self.phi_e
+        true = max(d + u, 0.0)
+        self.scale[k] = d / true if true > 1e-6 * max(d, 1e-9) else 1e6
+        self.heading_bias[k] = w
 
     def failsafe(self, k: int, pos: np.ndarray) -> None:
         """The vehicle's computer is gone (its process died): the firmware stops the primitive
@@ -139,6 +161,12 @@ class Autopilots:
     def true_target(self, compass_offset: np.ndarray) -> np.ndarray:
         """World heading (rad) the firmware steers to, given each compass's bias (rad)."""
         return self.target - compass_offset - self.heading_bias
+
+    def hidden_turn(self) -> np.ndarray | None:
+        """Each hull's heading error its dead-reckoning sensor does not see (rad): the leg's
+        error with ``noise.move = "paper"`` (the odometry reads the commanded track, as the
+        scale hides the distance error); None for the other models."""
+        return self.heading_bias if self.noise.move == "paper" else None
 
     def control(self, pos, angle, goal_h) -> tuple[np.ndarray, np.ndarray]:
         """Commanded ground velocity (N, 2) and yaw rate (N,) for this step; ``goal_h`` is

@@ -63,8 +63,15 @@ class Odometry:
         self.normals = Normals(rngs)
         self.acc = np.zeros((len(rngs), 2))
 
-    def accumulate(self, disp: np.ndarray, scale: np.ndarray) -> None:
-        """Add one step's true ground displacement (N, 2) seen through each hull's scale."""
+    def accumulate(self, disp: np.ndarray, scale: np.ndarray,
+                   turn_rad: np.ndarray | None = None) -> None:
+        """Add one step's true ground displacement (N, 2) seen through each hull's scale and,
+        with ``turn_rad`` (N,), turned back by each hull's hidden heading error (the firmware steers ``target - turn``) (the leg's
+        error of ``noise.move = "paper"``: the sensor reads the commanded track)."""
+        if turn_rad is not None:
+            c, s = np.cos(turn_rad), np.sin(turn_rad)
+            disp = np.stack([c * disp[:, 0] - s * disp[:, 1], s * disp[:, 0] + c * disp[:, 1]],
+                            axis=1)
         self.acc += disp * scale[:, None]
 
     def read(self, k: int, bias_deg: float) -> tuple[float, float]:

@@ -289,7 +289,7 @@ class World:
         self.t = self.steps * self.s.world.dt
         disp = ph.pos - before
         self.distance += np.hypot(disp[:, 0], disp[:, 1])
-        self.odom.accumulate(disp, ap.scale)
+        self.odom.accumulate(disp, ap.scale, ap.hidden_turn())
         along = disp[:, 0] * np.cos(goal) + disp[:, 1] * np.sin(goal)
         ap.update(self.t, along, ph.pos, ph.angle, ph.vel, ph.pushing(goal), goal)
         self._contacts.extend(ph.new_contacts)

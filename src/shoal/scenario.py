@@ -73,6 +73,11 @@ class Pattern(_S):
 
 
 class Strategy(_S):
+    #: the named set of switches below (:data:`PROFILES`, docs/parameters.md "Profiles"),
+    #: applied by :func:`from_dict` to every switch the scenario leaves out: "shoal" = the
+    #: defaults written here; "paper" = every switch at the paper's reading.  A switch set
+    #: explicitly wins over the profile.
+    profile: Literal["paper", "shoal"] = "shoal"
     controller: Literal["hybrid", "consensus"] = "hybrid"
     assignment: Literal["tolc", "tolc-uncross", "hungarian", "capt", "bottleneck"] = "tolc"
     #: ADWCC stopping threshold as a fraction of d_e (Alg. 2 eps_tr)
@@ -114,6 +119,11 @@ class Strategy(_S):
     #: "share": the tables carry the rock points each scan saw and the plan keeps every
     #: slot off them (shoal.vehicle.rocks, docs/vehicle.md); "none": sightings only (paper)
     rocks: Literal["share", "none"] = "share"
+    #: the consensus baseline's end: "formation" = a vehicle that meets its stop test
+    #: reports arrived but re-checks, and loops again while its estimate is off (the run ends
+    #: when every vehicle's latest check is within eps_tr: a formation-wide stop, fair to
+    #: compare with the hybrid); "early" = the first stop ends it (shoal before #15)
+    consensus_stop: Literal["formation", "early"] = "formation"
 
 
 class Run(_S):
@@ -198,9 +208,12 @@ class Noise(_S):
     image: Literal["paper", "pixel"] = "paper"
     img_frac: Annotated[float, msgspec.Meta(ge=0.0, le=0.5)] = 0.1
     pixel_px: NonNeg = 1.0
-    #: "paper": delta_move uniform within +-move_frac of the commanded distance;
-    #: "physical": speed-scale error and heading bias per hull
-    move: Literal["paper", "physical"] = "paper"
+    #: "paper": per leg, a distance error uniform within +-move_frac x d_e and a heading
+    #: error uniform within +-move_frac x phi_e (the paper's delta_move, literally);
+    #: "relative": the leg's length x U(1 - move_frac, 1 + move_frac), no heading error
+    #: (called "paper" before #15); "physical": speed-scale error and heading bias per
+    #: hull.  Left out, the profile picks it (docs/parameters.md)
+    move: Literal["paper", "relative", "physical"] = "relative"
     move_frac: Annotated[float, msgspec.Meta(ge=0.0, le=0.5)] = 0.1
     speed_scale_sd: Annotated[float, msgspec.Meta(ge=0.0, le=0.5)] = 0.05
     heading_bias_deg: Angle = 0.0
@@ -297,8 +310,54 @@ def _key_of(err: msgspec.ValidationError) -> tuple[str, str]:
     return key, problem
 
 
+#: The named profiles (``strategy.profile``): the value of every switch a scenario leaves
+#: out, per section.  "shoal" is the schema's defaults (so leaving the profile out changes
+#: nothing); "paper" is the paper's reading of each (docs/parameters.md "Profiles").
+PROFILES: dict[str, dict[str, dict[str, str]]] = {
+    "shoal": {
+        "strategy": {"beta": "cosine", "hampered": "detour", "loop_scan": "sector",
+                     "step": "estimate", "stop_rule": "mean", "settle": "adwcc",
+                     "outliers": "reject", "scan_motion": "sweep", "rocks": "share",
+                     "consensus_stop": "formation"},
+        "noise": {"move": "relative"},
+    },
+    "paper": {
+        "strategy": {"beta": "paper", "hampered": "adwcc", "loop_scan": "full",
+                     "step": "adwcc", "stop_rule": "paper", "settle": "none",
+                     "outliers": "keep", "scan_motion": "stop", "rocks": "none",
+                     "consensus_stop": "formation"},
+        "noise": {"move": "paper"},
+    },
+}
+DEFAULT_PROFILE = "shoal"
+
+
+def resolve_profile(data: dict[str, Any]) -> dict[str, Any]:
+    """A copy of the raw table with every switch it leaves out set from its
+    ``strategy.profile`` (:data:`PROFILES`); the profile itself is written in, so the
+    result (``scenario.json``) reads the same with no profile step.  Pure; idempotent.
+    Raises :class:`ScenarioError` on an unknown profile, listing the profiles."""
+    strategy = data.get("strategy", {})
+    if not isinstance(strategy, dict):
+        return data  # the schema names the bad section
+    name = strategy.get("profile", DEFAULT_PROFILE)
+    if not isinstance(name, str) or name not in PROFILES:
+        raise ScenarioError("strategy.profile", f"unknown profile {name!r}; profiles: "
+                            + ", ".join(sorted(PROFILES)))
+    out = dict(data)
+    for section, switches in PROFILES[name].items():
+        given = out.get(section, {})
+        if not isinstance(given, dict):
+            continue
+        out[section] = {**switches, **given}
+    out["strategy"] = {**out["strategy"], "profile": name}
+    return out
+
+
 def from_dict(data: dict[str, Any]) -> Scenario:
-    """Validate a raw table.  Raises :class:`ScenarioError` naming the key."""
+    """Resolve the profile (:func:`resolve_profile`) and validate a raw table.  Raises
+    :class:`ScenarioError` naming the key."""
+    data = resolve_profile(data)
     try:
         return msgspec.convert(data, Scenario, strict=False)
     except msgspec.ValidationError as e:

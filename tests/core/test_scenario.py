@@ -77,3 +77,54 @@ def test_overrides_apply_and_validate():
 def test_bad_toml_is_a_scenario_error():
     with pytest.raises(S.ScenarioError, match="TOML"):
         S.loads("name = ")
+
+
+# ------------------------------------------------------------------ profiles (#15)
+SWITCHES = ("beta", "hampered", "loop_scan", "step", "stop_rule", "settle", "outliers",
+            "scan_motion", "rocks", "consensus_stop")
+
+
+def test_the_shoal_profile_is_the_schema_defaults():
+    """Leaving the profile out, or naming "shoal", changes nothing: its table is the
+    schema's defaults, switch by switch (so today's scenarios keep their results)."""
+    plain, named = S.loads(BASE), S.loads(BASE, ['strategy.profile="shoal"'])
+    assert plain == named and plain.strategy.profile == "shoal"
+    assert S.Strategy() == plain.strategy and S.Noise() == plain.noise
+    for section, table in S.PROFILES["shoal"].items():
+        for key, value in table.items():
+            assert getattr(getattr(S.Scenario(name="x", swarm=plain.swarm), section), key) == value
+
+
+def test_the_paper_profile_sets_every_switch_and_explicit_keys_win():
+    s = S.loads(BASE, ["strategy.profile=paper"])
+    assert {k: getattr(s.strategy, k) for k in SWITCHES} == {
+        k: v for k, v in S.PROFILES["paper"]["strategy"].items()}
+    assert s.noise.move == "paper" and s.strategy.settle == "none" and s.strategy.beta == "paper"
+    # every switch, one at a time, set on top of the profile: that one differs, no other
+    shoal = S.PROFILES["shoal"]["strategy"]
+    for key in SWITCHES:
+        if shoal[key] == S.PROFILES["paper"]["strategy"][key]:
+            continue
+        t = S.loads(BASE, ["strategy.profile=paper", f"strategy.{key}={shoal[key]}"])
+        assert getattr(t.strategy, key) == shoal[key]
+        assert [k for k in SWITCHES if getattr(t.strategy, k) != getattr(s.strategy, k)] == [key]
+    t = S.loads(BASE + '[noise]\nmove = "relative"\n', ["strategy.profile=paper"])
+    assert t.noise.move == "relative" and t.strategy.settle == "none"
+
+
+def test_a_resolved_scenario_reads_back_the_same_whatever_its_profile():
+    """scenario.json (to_dict) holds the profile and every resolved switch: read back it is
+    the same scenario, and re-resolving it is a no-op (processes read that file)."""
+    for prof in ("paper", "shoal"):
+        s = S.loads(BASE, [f"strategy.profile={prof}", "strategy.beta=cosine"])
+        d = S.to_dict(s)
+        assert d["strategy"]["profile"] == prof and all(k in d["strategy"] for k in SWITCHES)
+        assert S.from_dict(d) == s and S.resolve_profile(d) == d
+
+
+@pytest.mark.parametrize("bad", ['"matlab"', "3"])
+def test_an_unknown_profile_names_the_key_and_lists_the_profiles(bad):
+    with pytest.raises(S.ScenarioError) as e:
+        S.loads(BASE, [f"strategy.profile={bad}"])
+    assert e.value.key == "strategy.profile"
+    assert "paper" in str(e.value) and "shoal" in str(e.value)

@@ -146,11 +146,12 @@ def test_head_on_hulls_record_the_contact_speed_and_both_block():
     assert w.report()["max_hull_contact_speed"] == speed
 
 
-def test_paper_move_error_stays_within_move_frac_and_uses_the_band():
+def test_relative_move_error_stays_within_move_frac_and_uses_the_band():
     frac = 0.1
     ratios = []
     for seed in range(5):
-        w = World(make([(0.0, 0.0, 0.0)], seed=seed, sets=[f"noise.move_frac={frac}"]), "r")
+        w = World(make([(0.0, 0.0, 0.0)], seed=seed,
+                       sets=[f"noise.move_frac={frac}", 'noise.move="relative"']), "r")
         for k in range(5):
             start = w.physics.pos[0].copy()
             heading = 90.0 * k
@@ -162,6 +163,43 @@ def test_paper_move_error_stays_within_move_frac_and_uses_the_band():
     # + 0.005: the autopilot stops within ARRIVED_M of its dead-reckoned end
     assert np.all(np.abs(ratios - 1.0) <= frac + 0.005), ratios
     assert ratios.min() < 0.97 and ratios.max() > 1.03     # the error really is drawn
+
+
+@pytest.mark.parametrize("d", [0.5, 3.0, 7.0])
+def test_paper_move_error_is_within_move_frac_of_d_e_and_phi_e_whatever_the_leg(d):
+    """noise.move = "paper" (the paper's sentence, literally): per leg the end is off by at
+    most move_frac x d_e along the track and move_frac x phi_e in heading, however long
+    the leg; the odometry reads the commanded leg (the vehicle cannot see its error)."""
+    frac, d_e, phi_e = 0.1, 2.5, 20.0
+    along, turn = [], []
+    for seed in range(4):
+        w = World(make([(0.0, 0.0, 0.0)], f"[pattern]\nd_e = {d_e}\nphi_e_deg = {phi_e}\n",
+                       seed=seed, sets=[f"noise.move_frac={frac}", 'noise.move="paper"',
+                                        "noise.odom_frac=0.0", "noise.compass_deg=0.0"]), "r")
+        for k in range(4):
+            start = w.physics.pos[0].copy()
+            heading = 90.0 * k
+            cmd(w, 1, k + 1, wire.Go(distance_m=d, heading_deg=heading))
+            odo, end = np.zeros(2), w.t + 60.0
+            while w.t < end:
+                out = w.step()
+                odo += sum((np.array(m.odom) for _, m in out
+                            if isinstance(m, wire.Sense) and m.dst == 1), np.zeros(2))
+                ap = last_autopilot(out, 1)
+                if ap is not None and ap.state == "done":
+                    break
+            v = w.physics.pos[0] - start
+            a = math.radians(heading)
+            along.append(float(v @ [math.cos(a), math.sin(a)]) - d)
+            turn.append(math.degrees(math.atan2(-v[0] * math.sin(a) + v[1] * math.cos(a),
+                                                v @ [math.cos(a), math.sin(a)])))
+            assert odo @ [math.cos(a), math.sin(a)] == pytest.approx(d, abs=0.03)
+            assert abs(-odo[0] * math.sin(a) + odo[1] * math.cos(a)) < 0.03
+    along, turn = np.array(along), np.array(turn)
+    # + 0.02 m / 0.6 deg: the autopilot's arrival tolerance and steering error
+    assert np.all(np.abs(along) <= frac * d_e + 0.02), along
+    assert np.all(np.abs(turn) <= frac * phi_e + 0.6), turn
+    assert np.ptp(along) > 0.5 * frac * d_e and np.ptp(turn) > 0.5 * frac * phi_e  # drawn
 
 
 def test_physical_move_error_is_a_per_hull_scale():
