@@ -20,6 +20,7 @@ import numpy as np
 from shoal import formation, keys, wire
 
 ARRIVED = "arrived"
+CONSENSUS = "consensus"
 #: message types the run state only counts (every Sense and Rx of a run)
 _QUIET = frozenset({wire.Sense, wire.Rx, wire.Cmd, wire.Tx})
 
@@ -30,7 +31,7 @@ class VehicleLog:
 
     latest: wire.Status | None = None
     timeline: list[tuple[float, str, int]] = field(default_factory=list)
-    arrived_t: dict[int, float] = field(default_factory=dict)  # epoch -> first arrival t
+    arrived_t: dict[int, float] = field(default_factory=dict)  # epoch -> arrival t
     lags: list[float] = field(default_factory=list)
     hampered_ever: bool = False
     #: False from the moment its liveliness token vanished until its next Status: the
@@ -107,7 +108,10 @@ class RunState:
         prev = log.latest
         if prev is None or (prev.phase, prev.epoch) != (msg.phase, msg.epoch):
             log.timeline.append((msg.t, msg.phase, msg.epoch))
-        if msg.phase == ARRIVED and msg.epoch not in log.arrived_t:
+        if msg.phase == ARRIVED and (msg.epoch not in log.arrived_t or (
+                prev is not None and prev.phase == CONSENSUS and prev.epoch == msg.epoch)):
+            # a consensus vehicle that loops again after its stop (strategy.consensus_stop
+            # "formation") arrives anew: t_cvg is its last arrival
             log.arrived_t[msg.epoch] = msg.t
         self.epoch_start.setdefault(msg.epoch, msg.t)
         if msg.lag_ms > 0:

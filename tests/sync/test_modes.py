@@ -62,6 +62,22 @@ def test_processes_give_the_in_process_summary(tmp_path, scenario, seed):
     assert rec["rx_recorded"] == rec["rx_published"]  # the record lost nothing
 
 
+@pytest.mark.system
+@pytest.mark.parametrize("sets", [("strategy.profile=paper",),
+                                  ("strategy.controller=consensus",)])
+def test_a_profile_and_the_fair_baseline_resolve_the_same_in_both_modes(tmp_path, sets):
+    """The profile is resolved once into scenario.json, which every process reads; the
+    consensus baseline's formation-wide stop (a vehicle arriving again) likewise."""
+    extra = [x for s in sets for x in ("--set", s)]
+    ip = run(tmp_path, "inproc", "paper-blender-6", 2, "--inproc", *extra)
+    mp = run(tmp_path, "proc", "paper-blender-6", 2, "--rtf", "max", *extra)
+    assert ip["converged"] and mp["converged"]
+    assert first_difference(comparable(ip), comparable(mp)) is None
+    written = json.loads((tmp_path / "proc" / "scenario.json").read_text())
+    assert written["strategy"] == mp["scenario"]["strategy"]
+    assert written["strategy"]["profile"] == ("paper" if "profile" in sets[0] else "shoal")
+
+
 def hog():
     """A busy loop on a core (killed by the caller)."""
     return subprocess.Popen([sys.executable, "-c", "while True: pass"],

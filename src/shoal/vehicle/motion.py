@@ -80,6 +80,18 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   (``noise.move``: +-10 % of the leg).  With settle it runs the ADWCC loop too, once every
   member near its slot should have ended its leg (:func:`transit_all_s`, from the plan's
   legs), so the neighbours it measures are where they will stay.
+* **Formation-wide stop of the baseline** (``strategy.consensus_stop = "formation"``,
+  default; #15).  The consensus loop's stop is local: a vehicle stops when the neighbours it
+  sees agree, and with ``"early"`` (shoal before #15) that ends its mission, so a vehicle
+  that stopped early (the root after two loops, Table 1 seed 9) is left behind by the
+  neighbours that moved after it (64-158 % distance errors).  With ``"formation"`` a
+  stopped vehicle reports *arrived* but keeps watching (:func:`hold`): every
+  ``RECHECK_S`` it scans again, and when its undamped estimate is off by more than
+  ``RESUME_EPS`` x eps_tr it loops again.  The run ends when every vehicle reports arrived,
+  i.e. when each one's latest check is within its stop test: the stop is formation-wide,
+  so the baseline's time and accuracy compare with the hybrid's (whose vehicles stop once
+  all legs near them should be over, the settle wait).  ``RESUME_EPS`` above 1 keeps the
+  noise floor of a single scan (+-10 % of d_e) from restarting a stopped vehicle.
 * After ``strategy.max_loops`` loops without stopping the vehicle gives up (reported).
 """
 
@@ -113,6 +125,8 @@ SECTOR_RANGE = 0.8  # x camera range: neighbours expected farther are not aimed 
 GIVE_WAY_S = 3.0  # s: a transit stopped by a member's hull waits this long (x 1 .. 1.75)
 GIVE_WAY_TRIES = 3
 PARKED = 0.3  # x d_e: a member seen this close to its slot counts as parked there
+RECHECK_S = 5.0  # s: a stopped consensus vehicle scans again this often ("formation" stop)
+RESUME_EPS = FAR_EPS  # x eps_tr: ... and loops again when its estimate is off by more
 
 Proc = Generator[Request, object, str]
 
@@ -388,6 +402,41 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
     return "gave_up"
 
 
+def hold(ctx: MotionContext) -> Generator[Request, object, None]:
+    """A stopped consensus vehicle (``consensus_stop = "formation"``, module doc): arrived,
+    it scans every ``RECHECK_S`` and returns (to loop again) once the undamped estimate of
+    the same update its loop uses is off by more than ``RESUME_EPS`` x eps_tr."""
+    sc, me = ctx.sc, ctx.me
+    ctx.set_phase("arrived")
+    expected, own_ord = ctx.plan.expected(me), ctx.plan.ord_of[me]
+    valid = {int(v) for v in vehicle_ids(sc.swarm.count)}
+    eps = eps_tr(sc)
+    while True:
+        yield Wait(RECHECK_S)
+        s = yield from loop_scan(ctx, valid, expected, np.zeros(2))
+        seen = _measure(ctx, s)
+        if sc.strategy.outliers == "reject":
+            seen = inliers(seen, expected, OUTLIER_FLOOR * sc.pattern.d_e)
+        if not seen:
+            continue
+        u = ctx.algo.consensus(own_ord, seen, expected, np.zeros((0, 2)), None,
+                               r=sc.vehicle.length_m, eps_tr=eps, stop_rule=sc.strategy.stop_rule)
+        err = float(np.hypot(*u.error))
+        if err > RESUME_EPS * eps:
+            ctx.log.append(f"re-check: err {err:.3f} sees {list(u.neighbours)}: loop again")
+            return
+
+
+def consensus_mission(ctx: MotionContext) -> Proc:
+    """The baseline: consensus loops from the start; with ``consensus_stop = "formation"``
+    a stop is held and re-checked (:func:`hold`), and the loops resume when it fails."""
+    while True:
+        out = yield from control_loop(ctx, "consensus")
+        if out != "arrived" or ctx.sc.strategy.consensus_stop == "early":
+            return out
+        yield from hold(ctx)
+
+
 def transit_all_s(ctx: MotionContext) -> float:
     """When the members the settle loop will look at (slots within camera range of mine)
     should have ended their legs, in s after the plan: their longest leg at ``SETTLE_SPEED``
@@ -412,7 +461,7 @@ def mission(ctx: MotionContext) -> Proc:
     with ``strategy.settle = "adwcc"`` ADWCC loops once the others should have arrived;
     consensus = consensus loops from the start."""
     if ctx.sc.strategy.controller == "consensus":
-        return (yield from control_loop(ctx, "consensus"))
+        return (yield from consensus_mission(ctx))
     t0 = yield Wait(0.0)
     out = yield from transit(ctx)
     if out == "arrived":
