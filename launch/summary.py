@@ -111,7 +111,8 @@ def parent_ords(s: sc.Scenario, n: int) -> tuple[int | None, ...]:
 
 def _errors(s, final, ord_of, parents, axis) -> tuple[dict, list[dict]]:
     if not ord_of or axis is None:
-        return {"max_rel_distance_error": None, "max_rel_angle_error": None}, []
+        return {"max_rel_distance_error": None, "max_rel_angle_error": None,
+                "max_rel_angle_error_signed": None, "wrong_side_children": None}, []
     fe = metrics.formation_errors(
         {VehicleId(v): final[v][:2] for v in ord_of if v in final},
         {VehicleId(v): o for v, o in ord_of.items() if v in final},
@@ -159,7 +160,8 @@ def _phase_stats(durations: dict[int, dict[str, float]]) -> dict:
     phases = sorted({p for d in durations.values() for p in d})
     out = {}
     for p in phases:
-        vals = np.array([d.get(p, 0.0) for d in durations.values()], float)
+        # by vehicle id: the order vehicles first reported differs between the modes
+        vals = np.array([durations[v].get(p, 0.0) for v in sorted(durations)], float)
         out[p] = {"mean": float(vals.mean()), "max": float(vals.max())}
     return out
 

@@ -5,7 +5,12 @@
   ``(d_re - d_e) / d_e``, ``(phi_re - phi_e) / phi_e``; their maxima in absolute value are
   Table 1's rows.  ``phi_re`` is the unsigned angle of ``p_parent - p_child`` off the
   pattern's forward axis (+y of the pattern frame), so right-front and left-front parents
-  both ideally give ``phi_e``.  The axis is the one fixed at plan time (``axis="plan"``,
+  both ideally give ``phi_e``.  That fold hides a child on the wrong side of its parent's
+  axis (its parent at its left-front where the pattern puts it at its right-front, or the
+  reverse): ``phi_re_signed_deg`` is ``phi_re`` with the sign of the side the child is on
+  (+ the pattern's side, - the other), ``rel_phi_signed`` its ratio
+  ``(phi_re_signed - phi_e) / phi_e`` (below -1 on the wrong side), and ``wrong_side``
+  flags such a child.  The axis is the one fixed at plan time (``axis="plan"``,
   default) or the formation's own best-fit axis (``axis="fitted"``); docs/metrics.md says
   why the plan axis is the paper's.
 * :func:`distances_travelled` — polyline lengths.
@@ -35,6 +40,9 @@ class ChildError:
     phi_re_deg: float
     rel_d: float
     rel_phi: float
+    phi_re_signed_deg: float = 0.0
+    rel_phi_signed: float = 0.0
+    wrong_side: bool = False
 
 
 @dataclass(frozen=True)
@@ -50,6 +58,8 @@ class FormationErrors:
     mean_abs_rel_angle_error: float = 0.0
     pairs: int = 0
     axis_deg: float = 90.0
+    #: children on the wrong side of their parent's axis (module doc)
+    wrong_side: int = 0
 
 
 def _rot(deg: float) -> np.ndarray:
@@ -121,9 +131,13 @@ def formation_errors(final_xy: Mapping[VehicleId, tuple[float, float]],
     cosang = np.divide(got @ fwd, d_re, out=np.ones_like(d_re), where=d_re > 0)
     phi_re = np.degrees(np.arccos(np.clip(cosang, -1.0, 1.0)))
     rel_d, rel_phi = (d_re - d_e) / d_e, (phi_re - phi_e_deg) / phi_e_deg
+    side = _sides(got, used, ideal_vectors(parent_ord, d_e, phi_e_deg)[kids])
+    signed = phi_re * side
+    rel_signed = (signed - phi_e_deg) / phi_e_deg
     per = tuple(ChildError(holder[o], holder[parent_ord[o]], float(a), float(b), float(c),
-                           float(d))
-                for o, a, b, c, d in zip(kids, d_re, phi_re, rel_d, rel_phi, strict=True))
+                           float(d), float(e), float(f), bool(g < 0))
+                for o, a, b, c, d, e, f, g in zip(kids, d_re, phi_re, rel_d, rel_phi, signed,
+                                                  rel_signed, side, strict=True))
 
     def stat(f, v):
         return float(f(np.abs(v))) if len(v) else 0.0
@@ -132,7 +146,18 @@ def formation_errors(final_xy: Mapping[VehicleId, tuple[float, float]],
                            max_rel_angle_error=stat(np.max, rel_phi),
                            mean_abs_rel_distance_error=stat(np.mean, rel_d),
                            mean_abs_rel_angle_error=stat(np.mean, rel_phi),
-                           pairs=len(kids), axis_deg=used)
+                           pairs=len(kids), axis_deg=used,
+                           wrong_side=int(sum(c.wrong_side for c in per)))
+
+
+def _sides(got: np.ndarray, axis_deg: float, ideal: np.ndarray) -> np.ndarray:
+    """+1 where ``p_parent - p_child`` (world, (K, 2)) lies on the side of the axis the
+    pattern puts it (``ideal``, pattern frame: the sign of its x), -1 on the other; a
+    vector exactly on the axis counts as the pattern's side."""
+    a = math.radians(axis_deg)
+    lateral = got @ np.array([math.sin(a), -math.cos(a)])  # the pattern's +x in the world
+    want = np.sign(ideal[:, 0]).reshape(-1) if len(ideal) else np.zeros(0)
+    return np.where(lateral * want < 0, -1.0, 1.0)
 
 
 def distances_travelled(tracks: Mapping[VehicleId, np.ndarray]) -> dict[VehicleId, float]:

@@ -157,3 +157,33 @@ def test_t_lower_bound_rejects_bad_values(kw):
     args = dict(scan_s=1.0, table_bytes=10, bitrate_bps=500.0, longest_leg_m=3.0, v_max=0.5)
     with pytest.raises(ValueError):
         metrics.t_lower_bound(**{**args, **kw})
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(3, 21), d_e=st.floats(0.5, 10), phi=st.floats(5, 80),
+       axis=st.floats(-360, 360), pick=st.integers(0, 100))
+def test_a_child_mirrored_across_its_parents_axis_is_flagged_though_the_fold_hides_it(
+        n, d_e, phi, axis, pick):
+    """Mirror one child across the line through its parent along the axis: the unsigned
+    angle (Table 1's) is unchanged, exactly phi_e; the signed one is -phi_e (rel -2) and
+    the child is flagged; every other child is on its side with signed == unsigned."""
+    final, ord_of, parent = placed(n, d_e, phi, axis, (3.0, -2.0), seed=n)
+    holder = {o: v for v, o in ord_of.items()}
+    kid = 1 + pick % (n - 1)
+    p = np.asarray(final[holder[parent[kid]]])
+    c = np.asarray(final[holder[kid]])
+    u = np.array([math.cos(math.radians(axis)), math.sin(math.radians(axis))])
+    rel = c - p
+    final[holder[kid]] = tuple(p + 2 * (rel @ u) * u - rel)  # reflection across the axis line
+    fe = metrics.formation_errors(final, ord_of, parent, axis, d_e, phi)
+    mine = next(e for e in fe.per_child if e.id == holder[kid])
+    assert abs(mine.rel_phi) < 1e-6 and abs(mine.rel_d) < 1e-9
+    assert mine.wrong_side and mine.rel_phi_signed == pytest.approx(-2.0, abs=1e-6)
+    assert mine.phi_re_signed_deg == pytest.approx(-phi, abs=1e-4)
+    others = [e for e in fe.per_child if e.id != holder[kid]]
+    # a grandchild of the mirrored one may now be off (its parent moved); never mirrored
+    assert fe.wrong_side == 1 + sum(e.wrong_side for e in others)
+    for e in others:
+        if not e.wrong_side:
+            assert e.rel_phi_signed == pytest.approx(e.rel_phi, abs=1e-9)
+    assert all(not e.wrong_side for e in others if e.parent_id != holder[kid])
