@@ -8,8 +8,14 @@ Reads only ``results.csv`` and each run's ``summary.json`` (nothing is rerun):
   ``(phi_re - phi_e) / phi_e`` (paper Fig. 7): percentiles, the maxima of their absolute
   values, the share of children within the paper's 25 % / 40 %; per-run maxima; how many
   runs converged (the errors of a run that did not converge are its state at max_sim_s).
-* ``--table1 DIR``: per controller, over the seeds: the per-run maxima of the two errors
-  (median, max) and t_cvg (min-max, median) of the converged runs, next to the paper.
+  The signed angle error (``rel_phi_signed``: below -100 % on the wrong side of the
+  parent's axis) and the children on the wrong side are printed too, and the runs are
+  split in classes (:func:`run_class`: not converged, a slot by a rock, a hampered vehicle,
+  neither) with each class's per-run maxima.
+* ``--table1 DIR``: per profile, controller and consensus stop, over the seeds: the
+  per-run maxima of the two errors (median, max) and t_cvg (min-max, median) of the
+  converged runs, next to the paper; then the ratio of the median t_cvg's (consensus /
+  hybrid) per profile.
 * ``--assign DIR``: per assignment: converged, t_cvg (median, min-max), distance travelled
   (total per run, mean), crossing pairs of the planned legs (mean, runs with any).
 """
@@ -63,9 +69,57 @@ def fig7(d: Path) -> None:
     print(f"per-run maxima: distance median {pct(np.median(md))}, runs over 25 % "
           f"{int(np.sum(md > 0.25))}; angle median {pct(np.median(mp))}, runs over 40 % "
           f"{int(np.sum(mp > 0.40))}")
+    sg = np.array([c.get("rel_phi_signed", np.nan) for s in ss
+                   for c in s["metrics"]["per_child"]])
+    wrong = sum(bool(c.get("wrong_side")) for s in ss for c in s["metrics"]["per_child"])
+    q = np.nanpercentile(sg, [1, 5, 50, 95, 99]) if np.isfinite(sg).any() else [np.nan] * 5
+    print(f"signed angle error: p1 {pct(q[0])} p5 {pct(q[1])} p50 {pct(q[2])} p95 {pct(q[3])} "
+          f"p99 {pct(q[4])}; children on the wrong side of the parent's axis: {wrong} in "
+          f"{sum(any(c.get('wrong_side') for c in s['metrics']['per_child']) for s in ss)} runs")
+    classes(ss)
     bad = [s["run"] for s in ss if not s["converged"]]
     if bad:
         print(f"not converged: {', '.join(bad)}")
+
+
+ROCK_NEAR_M = 0.6  # a slot this close to a rock's edge is "by a rock" (hull radius + margin)
+
+
+def slot_rock_gap(s: dict) -> float:
+    """The least distance from a planned slot to a rock's edge in the run (inf: none)."""
+    rocks = [o["circle"] for o in s["scenario"].get("obstacles", []) if o.get("circle")]
+    slots = [v["slot"] for v in s["vehicles"] if v.get("slot")]
+    return min((float(np.hypot(sl[0] - r["center"][0], sl[1] - r["center"][1])) - r["radius"]
+                for sl in slots for r in rocks), default=float("inf"))
+
+
+def run_class(s: dict) -> str:
+    """not converged | slot by a rock | hampered | clean (the first that holds)."""
+    if not s["converged"]:
+        return "not converged"
+    if slot_rock_gap(s) < ROCK_NEAR_M:
+        return "slot by a rock"
+    if any(v.get("hampered") for v in s["vehicles"]):
+        return "hampered"
+    return "clean"
+
+
+def classes(ss: list[dict]) -> None:
+    by = defaultdict(list)
+    for s in ss:
+        by[run_class(s)].append(s)
+    print(f"{'class':<16}{'runs':>5}{'max d med':>10}{'worst':>8}{'>25%':>5}"
+          f"{'max phi med':>12}{'worst':>8}{'>40%':>5}{'wrong':>6}")
+    for c in ("clean", "hampered", "slot by a rock", "not converged"):
+        rs = by.get(c, [])
+        if not rs:
+            continue
+        md = np.array([s["metrics"]["max_rel_distance_error"] or 0 for s in rs])
+        mp = np.array([s["metrics"]["max_rel_angle_error"] or 0 for s in rs])
+        w = sum(int(s["metrics"].get("wrong_side_children") or 0) for s in rs)
+        print(f"{c:<16}{len(rs):>5}{pct(np.median(md)):>10}{pct(md.max()):>8}"
+              f"{int(np.sum(md > 0.25)):>5}{pct(np.median(mp)):>12}{pct(mp.max()):>8}"
+              f"{int(np.sum(mp > 0.40)):>5}{w:>6}")
 
 
 def grouped(d: Path, key: str) -> dict[str, list[dict]]:
@@ -76,24 +130,42 @@ def grouped(d: Path, key: str) -> dict[str, list[dict]]:
     return by
 
 
+def label(s: dict) -> tuple[str, str]:
+    """(profile, controller with its stop): how a Table 1 run was made."""
+    st = s["scenario"]["strategy"]
+    ctl = s["controller"]
+    if ctl == "consensus":
+        ctl += f" ({st.get('consensus_stop', 'early')} stop)"
+    return st.get("profile", "shoal (before #15)"), ctl
+
+
 def table1(d: Path) -> None:
-    by = grouped(d, "controller")
+    by = defaultdict(list)
+    for s in summaries(d):
+        by[label(s)].append(s)
     print(f"Table 1 ({d}):")
-    print(f"{'controller':<11}{'runs':>5}{'conv':>5}{'max d med':>10}{'max d':>8}{'paper':>8}"
-          f"{'max phi med':>12}{'max phi':>8}{'paper':>8}{'t_cvg min-max':>15}{'median':>8}"
-          f"{'paper':>11}")
-    for c, rs in sorted(by.items()):
-        d_ = [r["metrics.max_rel_distance_error"] for r in rs
-              if r.get("metrics.max_rel_distance_error") is not None]
-        p_ = [r["metrics.max_rel_angle_error"] for r in rs
-              if r.get("metrics.max_rel_angle_error") is not None]
-        t = [r["t_cvg_s"] for r in rs if r.get("converged") is True and r.get("t_cvg_s")]
-        pd, pp, pt = PAPER.get(c, (None, None, "-"))
+    print(f"{'profile':<8}{'controller':<27}{'runs':>5}{'conv':>5}{'max d med':>10}{'max d':>8}"
+          f"{'paper':>8}{'max phi med':>12}{'max phi':>8}{'paper':>8}{'t_cvg min-max':>15}"
+          f"{'median':>8}{'paper':>11}")
+    med = {}
+    for (prof, c), rs in sorted(by.items()):
+        d_ = [s["metrics"]["max_rel_distance_error"] for s in rs
+              if s["metrics"].get("max_rel_distance_error") is not None]
+        p_ = [s["metrics"]["max_rel_angle_error"] for s in rs
+              if s["metrics"].get("max_rel_angle_error") is not None]
+        t = [s["t_cvg_s"] for s in rs if s.get("converged") and s.get("t_cvg_s")]
+        pd, pp, pt = PAPER.get(c.split()[0], (None, None, "-"))
         span = f"{minutes(min(t))}-{minutes(max(t))} min" if t else "-"
-        print(f"{c:<11}{len(rs):>5}{len(t):>5}{pct(np.median(d_) if d_ else None):>10}"
+        med[(prof, c)] = float(np.median(t)) if t else None
+        print(f"{prof:<8}{c:<27}{len(rs):>5}{len(t):>5}{pct(np.median(d_) if d_ else None):>10}"
               f"{pct(max(d_) if d_ else None):>8}{pct(pd):>8}"
               f"{pct(np.median(p_) if p_ else None):>12}{pct(max(p_) if p_ else None):>8}"
               f"{pct(pp):>8}{span:>15}{minutes(np.median(t) if t else None):>8}{pt:>11}")
+    for (prof, c), m in sorted(med.items()):
+        h = med.get((prof, "hybrid"))
+        if c != "hybrid" and m and h:
+            print(f"{prof}: t_cvg median {c} / hybrid = {m / h:.2f}"
+                  f" (paper: 12-20 min against 2-10 min)")
 
 
 def assign(d: Path) -> None:
