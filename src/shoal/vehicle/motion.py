@@ -418,10 +418,12 @@ def hold(ctx: MotionContext) -> Generator[Request, object, None]:
         if sc.strategy.outliers == "reject":
             seen = inliers(seen, expected, OUTLIER_FLOOR * sc.pattern.d_e)
         if not seen:
+            ctx.log.append("re-check: nobody of the plan in view, hold")
             continue
         u = ctx.algo.consensus(own_ord, seen, expected, np.zeros((0, 2)), None,
                                r=sc.vehicle.length_m, eps_tr=eps, stop_rule=sc.strategy.stop_rule)
         err = float(np.hypot(*u.error))
+        ctx.log.append(f"re-check: err {err:.3f} sees {list(u.neighbours)}")
         if err > RESUME_EPS * eps:
             ctx.log.append(f"re-check: err {err:.3f} sees {list(u.neighbours)}: loop again")
             return
