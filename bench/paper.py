@@ -161,6 +161,13 @@ def table1(d: Path) -> None:
               f"{pct(max(d_) if d_ else None):>8}{pct(pd):>8}"
               f"{pct(np.median(p_) if p_ else None):>12}{pct(max(p_) if p_ else None):>8}"
               f"{pct(pp):>8}{span:>15}{minutes(np.median(t) if t else None):>8}{pt:>11}")
+    print("median over the runs of the mean time per vehicle in each phase (s):")
+    for (prof, c), rs in sorted(by.items()):
+        phases = sorted({p for s in rs for p in s["metrics"]["time_per_phase_s"]})
+        cells = [f"{p} {np.median([s['metrics']['time_per_phase_s'].get(p, {}).get('mean', 0.0) for s in rs]):.1f}"
+                 for p in phases if p != "arrived"]
+        loops = np.median([sum(v["loops"] for v in s["vehicles"]) / len(s["vehicles"]) for s in rs])
+        print(f"  {prof:<8}{c:<27}" + ", ".join(cells) + f"; loops per vehicle {loops:.1f}")
     for (prof, c), m in sorted(med.items()):
         h = med.get((prof, "hybrid"))
         if c != "hybrid" and m and h:

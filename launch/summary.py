@@ -119,9 +119,14 @@ def _errors(s, final, ord_of, parents, axis) -> tuple[dict, list[dict]]:
         parents, float(axis), s.pattern.d_e, s.pattern.phi_e_deg)
     per_child = [{"id": int(c.id), "parent_id": int(c.parent_id), "d_re": float(c.d_re),
                   "phi_re_deg": float(c.phi_re_deg), "rel_d": float(c.rel_d),
-                  "rel_phi": float(c.rel_phi)} for c in fe.per_child]
+                  "rel_phi": float(c.rel_phi), "phi_re_signed_deg": float(c.phi_re_signed_deg),
+                  "rel_phi_signed": float(c.rel_phi_signed), "wrong_side": bool(c.wrong_side)}
+                 for c in fe.per_child]
+    signed = [c.rel_phi_signed for c in fe.per_child]
     return {"max_rel_distance_error": float(fe.max_rel_distance_error),
-            "max_rel_angle_error": float(fe.max_rel_angle_error)}, per_child
+            "max_rel_angle_error": float(fe.max_rel_angle_error),
+            "max_rel_angle_error_signed": float(max(signed, key=abs)) if signed else 0.0,
+            "wrong_side_children": int(fe.wrong_side)}, per_child
 
 
 def live_errors(s: sc.Scenario, state: RunState) -> tuple[float, float] | None:

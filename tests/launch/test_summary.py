@@ -74,6 +74,14 @@ def test_summary_metrics_recompute(synthetic, seed):
     assert out["metrics"]["max_rel_distance_error"] == pytest.approx(d, abs=1e-9)
     assert out["metrics"]["max_rel_angle_error"] == pytest.approx(p, abs=1e-9)
     assert d > 0.001  # the perturbation is visible, so the comparison can fail
+    # the signed angle: |signed| == unsigned, sign = the side the pattern puts the child
+    m = out["metrics"]
+    for c in m["per_child"]:
+        assert abs(c["phi_re_signed_deg"]) == pytest.approx(c["phi_re_deg"], abs=1e-9)
+        assert c["wrong_side"] == (c["phi_re_signed_deg"] < 0)
+    assert m["wrong_side_children"] == sum(c["wrong_side"] for c in m["per_child"])
+    assert abs(m["max_rel_angle_error_signed"]) == max(
+        abs(c["rel_phi_signed"]) for c in m["per_child"])
 
 
 def test_perfect_formation_has_zero_errors(synthetic):
