@@ -43,6 +43,29 @@ def summaries(d: Path) -> list[dict]:
     return out
 
 
+def children(s: dict) -> list[dict]:
+    """The run's per-child errors with the signed angle: summary.json's own, or (a summary
+    written before it carried them) recomputed from its final poses, ords and axis by
+    ``shoal.metrics.formation_errors``, the function that wrote the rest."""
+    per = s["metrics"]["per_child"]
+    if not per or "rel_phi_signed" in per[0]:
+        return per
+    from shoal.launch import summary as sm
+
+    from shoal import metrics
+    from shoal import scenario as sc
+    from shoal.ids import VehicleId
+
+    vs = [v for v in s["vehicles"] if v.get("ord") is not None and v.get("final")]
+    fe = metrics.formation_errors(
+        {VehicleId(v["id"]): tuple(v["final"][:2]) for v in vs},
+        {VehicleId(v["id"]): v["ord"] for v in vs},
+        sm.parent_ords(sc.from_dict(s["scenario"]), len(s["members"]) or len(vs)),
+        float(s["pattern"]["axis_deg"]), s["pattern"]["d_e"], s["pattern"]["phi_e_deg"])
+    return [{"rel_d": c.rel_d, "rel_phi": c.rel_phi, "rel_phi_signed": c.rel_phi_signed,
+             "wrong_side": c.wrong_side} for c in fe.per_child]
+
+
 def pct(x) -> str:
     return "-" if x is None else f"{100 * x:.1f}%"
 
@@ -69,13 +92,14 @@ def fig7(d: Path) -> None:
     print(f"per-run maxima: distance median {pct(np.median(md))}, runs over 25 % "
           f"{int(np.sum(md > 0.25))}; angle median {pct(np.median(mp))}, runs over 40 % "
           f"{int(np.sum(mp > 0.40))}")
-    sg = np.array([c.get("rel_phi_signed", np.nan) for s in ss
-                   for c in s["metrics"]["per_child"]])
-    wrong = sum(bool(c.get("wrong_side")) for s in ss for c in s["metrics"]["per_child"])
-    q = np.nanpercentile(sg, [1, 5, 50, 95, 99]) if np.isfinite(sg).any() else [np.nan] * 5
+    kids = [children(s) for s in ss]
+    sg = np.array([c["rel_phi_signed"] for k in kids for c in k])
+    wrong = sum(bool(c["wrong_side"]) for k in kids for c in k)
+    q = np.percentile(sg, [1, 5, 50, 95, 99])
     print(f"signed angle error: p1 {pct(q[0])} p5 {pct(q[1])} p50 {pct(q[2])} p95 {pct(q[3])} "
           f"p99 {pct(q[4])}; children on the wrong side of the parent's axis: {wrong} in "
-          f"{sum(any(c.get('wrong_side') for c in s['metrics']['per_child']) for s in ss)} runs")
+          f"{sum(any(c['wrong_side'] for c in k) for k in kids)} runs; min signed "
+          f"{pct(sg.min())}")
     classes(ss)
     bad = [s["run"] for s in ss if not s["converged"]]
     if bad:
@@ -116,7 +140,7 @@ def classes(ss: list[dict]) -> None:
             continue
         md = np.array([s["metrics"]["max_rel_distance_error"] or 0 for s in rs])
         mp = np.array([s["metrics"]["max_rel_angle_error"] or 0 for s in rs])
-        w = sum(int(s["metrics"].get("wrong_side_children") or 0) for s in rs)
+        w = sum(sum(bool(c["wrong_side"]) for c in children(s)) for s in rs)
         print(f"{c:<16}{len(rs):>5}{pct(np.median(md)):>10}{pct(md.max()):>8}"
               f"{int(np.sum(md > 0.25)):>5}{pct(np.median(mp)):>12}{pct(mp.max()):>8}"
               f"{int(np.sum(mp > 0.40)):>5}{w:>6}")
