@@ -79,24 +79,28 @@ def test_sharing_agrees_under_loss_duplication_and_reordering(seed):
     assert sum(h.vehicles[v].counters["tx_packets"] for v in h.ids) == acc["transmissions"]
 
 
-@pytest.mark.parametrize("controller", ["hybrid", "consensus"])
-def test_swarm_builds_the_pyramid(controller):
-    sc, poses = make(6, 3, strategy={"controller": controller})
+@pytest.mark.parametrize("controller,stop", [("hybrid", "formation"), ("consensus", "early"),
+                                             ("consensus", "formation")])
+def test_swarm_builds_the_pyramid(controller, stop):
+    sc, poses = make(6, 3, strategy={"controller": controller, "consensus_stop": stop})
     h = Harness(sc, poses, seed=3, algo=ALGO)
     h.run(1500, stop=lambda h: h.all_in(("arrived",)))
     assert h.all_in(("arrived",)), h.phases()
     assert_safe(h)
-    assert all(h.vehicles[v].outcome == "arrived" for v in h.ids)  # stopped by the rule
     if controller == "hybrid":
+        assert all(h.vehicles[v].outcome == "arrived" for v in h.ids)  # stopped by the rule
         assert formation_error(h) < 0.05  # exact world: TOLC legs land on the slots
-    else:
-        # each vehicle stopped when its own visible neighbours agreed (|e_i| < eps_tr): the
-        # baseline stops asynchronously, so the whole shape is only loosely bounded
-        eps = scenario.eps_tr(sc)
-        assert all(h.vehicles[v].ctx.last_error < eps for v in h.ids)
-        assert all(h.vehicles[v].ctx.loops >= 1 for v in h.ids)
-        assert {s.phase for v in h.ids for s in h.status[v]} >= {"consensus", "arrived"}
-        assert formation_error(h) < sc.pattern.d_e
+        return
+    # each vehicle stopped when its own visible neighbours agreed (|e_i| < eps_tr); with the
+    # early stop that ends its mission, so the whole shape is only loosely bounded; with the
+    # formation stop it holds and re-checks (its mission goes on: no outcome yet)
+    eps = scenario.eps_tr(sc)
+    assert all(h.vehicles[v].outcome == ("arrived" if stop == "early" else None)
+               for v in h.ids)
+    assert all(h.vehicles[v].ctx.last_error < eps for v in h.ids)
+    assert all(h.vehicles[v].ctx.loops >= 1 for v in h.ids)
+    assert {s.phase for v in h.ids for s in h.status[v]} >= {"consensus", "arrived"}
+    assert formation_error(h) < sc.pattern.d_e
 
 
 @pytest.mark.parametrize("seed,victim", [(1, 1), (2, 4), (3, 6)])
