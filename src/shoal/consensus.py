@@ -9,7 +9,9 @@ over ``{i} U N_i`` (every member, the vehicle included, has share ``1 / (k + 1)`
 i.e. no spectral weights (eq. 8) and no beta damping (``C_i1 = I``); the obstacle term is
 ADWCC's (alpha of eq. 7, ``w_io = 1``) so both controllers avoid obstacles alike.  ``gain``
 (default 1, the plain algorithm) scales the neighbour term if a damped baseline is wanted.
-The stopping rules are ADWCC's.  How the two compare is measured in docs/adwcc.md.
+The stopping rules are ADWCC's.  When a stop ends a vehicle's loops is the vehicle's
+business (``strategy.consensus_stop``, :func:`shoal.vehicle.motion.hold`: formation-wide
+by default, docs/vehicle.md).  How the two compare is measured in docs/adwcc.md.
 """
 
 from __future__ import annotations
