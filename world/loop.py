@@ -223,6 +223,33 @@ class Loop:
             self.event("fault", {"kind": f.kind, "vehicle": vid, "source": "world"})
         return not self.restarting
 
+    def wait_fault(self) -> None:
+        """Block briefly while a process fault waits for its vehicle (its last Ack, or a
+        restarted process's token); past ``run.stall_grace_s`` of wall time the vehicle
+        is declared stalled (a restart that never came up: dead) and the world goes on."""
+        vid = next(iter(self.restarting), None)
+        if vid is None:
+            vid = int(self.sched[0].vehicle)
+        t0 = self.clock()
+        self.handle_inbound(timeout=0.02)
+        self.handle_liveliness()
+        waited = self.clock() - t0
+        self.limits.charge(f"vehicle {vid}", waited)
+        p = self.barrier.peers[vid]
+        p.waited += waited
+        if p.waited <= self.scenario.run.stall_grace_s:
+            return
+        self.stalled.append({"vehicle": vid, "t": float(self.world.t), "waited_s": p.waited})
+        self.event("stalled", {"vehicle": vid, "waited_s": round(p.waited, 3)})
+        print(f"shoal world: vehicle {vid} stalled (waited {p.waited:.1f} s of wall time for "
+              f"it at t={self.world.t:.2f}); going on without it", file=sys.stderr, flush=True)
+        p.waited = 0.0
+        if vid in self.restarting:
+            del self.restarting[vid]
+            self.barrier.set_state(vid, barrier.DEAD)
+        else:
+            self.barrier.set_state(vid, barrier.STALLED)
+
     def resume(self, vid: int, step: int) -> None:
         """A pause ends: what the vehicle was sent meanwhile, then one Step for it all."""
         p = self.barrier.peers[vid]
@@ -344,7 +371,10 @@ class Loop:
                 break
             self.handle_inbound()
             self.handle_liveliness()
-            if not self.process_faults() or not self.wait_barrier(self.world.steps):
+            if not self.process_faults():
+                self.wait_fault()
+                continue
+            if not self.wait_barrier(self.world.steps):
                 continue
             self.apply_due()
             if self.auto_stop and self.complete():
