@@ -24,6 +24,13 @@ docs/architecture.md "Traffic accounting"):
   ``packets_sent == packets_delivered + sum(packets_dropped) + in_flight`` exactly; after
   :meth:`AcousticChannel.finish` ``in_flight`` is 0 (what was still in the water is dropped
   as ``in_flight``).
+* The shared medium (``channel.collisions`` not "none", :mod:`shoal.world.medium`): a
+  packet due for delivery is dropped as ``half_duplex`` when its receiver was transmitting
+  during its arrival, or as ``collision`` when another arrival overlapped it there;
+  ``channel.mac = "csma"``: a modem whose transmission is due while it senses a carrier
+  waits for the end of that arrival plus a random backoff (:data:`CSMA_BACKOFF` of one
+  maximum airtime, drawn from ``stream(seed, "csma", vehicle)``), its queue behind it.
+  With ``collisions = "none"`` none of this exists: the channel is the one before the medium.
 """
 
 from __future__ import annotations
@@ -37,12 +44,17 @@ from dataclasses import dataclass
 import numpy as np
 
 from shoal.ids import BROADCAST, VehicleId
+from shoal.rng import stream
 from shoal.scenario import Channel
+
+from .medium import Medium
 
 BURST_KINDS = ("loss", "delay", "duplicate", "reorder")
 #: reasons the channel itself produces (``reject`` may add others, e.g. "malformed")
 REASONS = ("range", "partition", "loss", "queue_full", "oversize", "invalid", "absent",
-           "in_flight")
+           "in_flight", "half_duplex", "collision")
+#: CSMA backoff window after a sensed carrier, as a fraction of one maximum-size airtime
+CSMA_BACKOFF = 0.25
 _DELIVERED = "delivered"
 
 
@@ -137,7 +149,8 @@ def _id_or_minus1(v: int) -> int:
 class AcousticChannel:
     """The shared acoustic medium of one run (see the module docstring for the model)."""
 
-    def __init__(self, cfg: Channel, rng: np.random.Generator, ids: Sequence[VehicleId]):
+    def __init__(self, cfg: Channel, rng: np.random.Generator, ids: Sequence[VehicleId],
+                 seed: int = 0):
         self.cfg = cfg
         self.rng = rng
         self.ids: tuple[VehicleId, ...] = tuple(sorted(VehicleId(int(i)) for i in ids))
@@ -169,6 +182,12 @@ class AcousticChannel:
         self._f_t, self._f_code = array("d"), array("h")
         self._codes: dict[str, int] = {_DELIVERED: 0}
         self._names: list[str] = [_DELIVERED]
+        #: the shared medium (None: every modem has the water to itself)
+        self.medium = Medium(cfg, self.ids) if cfg.collisions != "none" else None
+        self._polled = 0.0  # the last poll's time (what the medium may forget)
+        self._csma = ({i: stream(seed, "csma", i) for i in self.ids}
+                      if self.medium is not None and cfg.mac == "csma" else None)
+        self.deferrals = 0
 
     # ------------------------------------------------------------------ public API
     def airtime(self, nbytes: int) -> float:
@@ -227,6 +246,10 @@ class AcousticChannel:
             return Arrivals(_EMPTY_I, _EMPTY_I, _EMPTY_I, _EMPTY_F, _EMPTY_F,
                             np.zeros(0, dtype=bool), _EMPTY_I, ())
         cols = _gather(taken)
+        if self.medium is not None:
+            cols = self._judge(cols)
+            self.medium.prune(self._polled)
+        self._polled = now
         n_dup = int(cols.dup.sum())
         self.duplicates += n_dup
         first = ~cols.dup
@@ -297,6 +320,7 @@ class AcousticChannel:
             "transmissions": self.transmissions,
             "bytes_sent": self.bytes_sent,
             "duplicates": self.duplicates,
+            **({"csma_deferrals": self.deferrals} if self._csma is not None else {}),
         }
 
     @property
@@ -344,8 +368,30 @@ class AcousticChannel:
         self._now = now
         while self._starts and self._starts[0][0] <= now:
             _, _, tx = heapq.heappop(self._starts)
+            if self._csma is not None and self._defer(tx):
+                continue
             self._waiting[tx.src] -= 1
             self._start(tx, positions)
+
+    def _defer(self, tx: _Tx) -> bool:
+        """CSMA: if modem ``tx.src`` senses a carrier at ``tx.start``, move ``tx`` and the
+        transmissions queued behind it to the carrier's end plus a random backoff."""
+        busy = self.medium.busy_until(tx.src, tx.start)
+        if busy is None:
+            return False
+        window = CSMA_BACKOFF * self.airtime(self.cfg.max_packet_bytes)
+        delta = busy + float(self._csma[tx.src].uniform(0.0, window)) - tx.start
+        self.deferrals += 1
+        tx.start += delta
+        self._modem_free[tx.src] += delta
+        moved = [(start + delta, seq, t) for start, seq, t in self._starts if t.src == tx.src]
+        for _, _, t in moved:
+            t.start += delta
+        self._starts = [e for e in self._starts if e[2].src != tx.src] + moved
+        self._starts.append((tx.start, self._seq, tx))
+        self._seq += 1
+        heapq.heapify(self._starts)
+        return True
 
     def _active(self, kind: str, t: float) -> float:
         b = self._bursts.get(kind)
@@ -385,12 +431,19 @@ class AcousticChannel:
             if sel.any():
                 self._in_flight -= int(sel.sum())
                 self._record(tx.pid, tx.src, tuple(rx[sel]), t0, why)
-        if not ok.any():
-            return
         reorder_p = min(1.0, cfg.reorder_p + self._active("reorder", t0))
         dup_p = min(1.0, cfg.duplicate_p + self._active("duplicate", t0))
         arrive = (t0 + tx.airtime + d / cfg.sound_speed_mps + self._active("delay", t0)
                   + np.where(u[2] < reorder_p, u[3] * cfg.reorder_delay_s, 0.0))
+        if self.medium is not None:
+            self.medium.transmit(tx.src, t0, t0 + tx.airtime)
+            heard = ok | (reason == "loss")  # lost packets are still sound in the water
+            self.medium.energy(int(tx.pid), rx[heard], arrive[heard] - tx.airtime,
+                               arrive[heard], d[heard])
+            if len(tx.receivers) == 1 and p0 is not None:
+                self._overheard(tx, positions, p0)
+        if not ok.any():
+            return
         dup = u[1] < dup_p
         ks = np.flatnonzero(ok)
         # numbering as if each packet, then its copy, took the next heap number in turn
@@ -407,6 +460,36 @@ class AcousticChannel:
         order = np.lexsort((seq, t))
         self._push(_Block(int(tx.pid), int(tx.src), t0, tx.payload, t[order], seq[order],
                           dst[order], isdup[order]))
+
+    def _overheard(self, tx: _Tx, positions, p0) -> None:
+        """A unicast's sound at the other modems in range (not cut, positions known)."""
+        others = tuple(j for j in self._broadcast_receivers(tx.src) if j != tx.receivers[0])
+        if not others:
+            return
+        xy, absent = _positions_of(positions, others)
+        d = np.hypot(*(xy - np.asarray(p0, dtype=float)).T)
+        rx = np.array(others, dtype=np.int64)
+        on = ~absent & (d <= self.cfg.range_m) & ~self._cut(int(tx.src), rx, tx.start)
+        t = tx.start + d[on] / self.cfg.sound_speed_mps + self._active("delay", tx.start)
+        self.medium.energy(int(tx.pid), rx[on], t, t + tx.airtime, d[on])
+
+    def _judge(self, cols: Arrivals) -> Arrivals:
+        """The medium's verdict on each first copy due: drop the half-duplex and collided
+        ones (recorded at their arrival time), keep the rest (duplicate copies pass)."""
+        medium, pl = self.medium, cols.payloads
+        keep = np.ones(len(cols), dtype=bool)
+        for k in np.flatnonzero(~cols.dup).tolist():
+            t = float(cols.t[k])
+            air = self.airtime(len(pl[int(cols.block[k])]))
+            why = medium.judge(int(cols.pid[k]), int(cols.dst[k]), t - air, t)
+            if why is not None:
+                keep[k] = False
+                self._in_flight -= 1
+                self._record(int(cols.pid[k]), int(cols.src[k]), (int(cols.dst[k]),), t, why)
+        if keep.all():
+            return cols
+        return Arrivals(cols.pid[keep], cols.src[keep], cols.dst[keep], cols.t_sent[keep],
+                        cols.t[keep], cols.dup[keep], cols.block[keep], pl)
 
     def _push(self, b: _Block) -> None:
         h = b.head

@@ -103,7 +103,7 @@ class World:
         if s.camera.mode == "rendered":   # OpenCV rendering + ArUco (world/camera_rendered.py)
             from .camera_rendered import RenderedCameras as cameras
         self.cameras = cameras(s, self.physics, [stream(seed, "camera", v) for v in self.ids])
-        self.channel = AcousticChannel(s.channel, stream(seed, "channel"), self.ids)
+        self.channel = AcousticChannel(s.channel, stream(seed, "channel"), self.ids, seed=seed)
         self.t = 0.0
         self.steps = 0
         self.drops: dict[str, dict[str, int]] = {"cmd": {}, "tx": {}, "fault": {}}

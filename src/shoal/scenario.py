@@ -176,7 +176,22 @@ class Camera(_S):
     obstacle_rays: Annotated[int, msgspec.Meta(ge=1, le=1024)] = 31
 
 
+#: modem presets (docs/channel.md cites the figures): the keys they fill unless set
+PRESETS: dict[str, dict[str, Any]] = {
+    "default": {"bitrate_bps": 500.0, "max_packet_bytes": 64, "range_m": 100.0, "loss": 0.2},
+    "micromodem-psk1": {"bitrate_bps": 490.0, "max_packet_bytes": 32, "range_m": 2000.0,
+                        "loss": 0.2},
+    "nanomodem": {"bitrate_bps": 640.0, "max_packet_bytes": 64, "range_m": 2000.0,
+                  "loss": 0.2},
+    "m64": {"bitrate_bps": 64.0, "max_packet_bytes": 64, "range_m": 200.0, "loss": 0.2},
+}
+MACS = ("auto", "none", "aloha", "csma", "tdma")
+COLLISIONS = ("overlap", "capture", "none")
+
+
 class Channel(_S):
+    #: fills bitrate_bps, max_packet_bytes, range_m and loss where they are not given
+    preset: Literal["default", "micromodem-psk1", "nanomodem", "m64"] = "default"
     bitrate_bps: Pos = 500.0
     max_packet_bytes: Annotated[int, msgspec.Meta(ge=8, le=4096)] = 64
     sound_speed_mps: Pos = 1500.0
@@ -188,6 +203,19 @@ class Channel(_S):
     reorder_p: Prob = 0.0
     reorder_delay_s: NonNeg = 2.0
     queue_limit: Annotated[int, msgspec.Meta(ge=1, le=100_000)] = 64
+    #: the shared medium (docs/channel.md): arrivals overlapping at a receiver destroy each
+    #: other ("overlap"), or the stronger survives by capture_db ("capture"); "none": every
+    #: modem has the water to itself (no medium model at all, half_duplex included)
+    collisions: Literal["overlap", "capture", "none"] = "overlap"
+    #: a modem hears nothing while it transmits
+    half_duplex: bool = True
+    capture_db: NonNeg = 6.0
+    #: when a vehicle may transmit (shoal.vehicle.mac): "none" when its queue says, "aloha"
+    #: after a random backoff, "csma" after the carrier at its modem is clear, "tdma" in its
+    #: slot (ids in order); "auto": "tdma" with a shared medium, "none" with collisions "none"
+    mac: Literal["auto", "none", "aloha", "csma", "tdma"] = "auto"
+    #: TDMA slot (s); 0 = one packet's airtime + range_m / sound_speed_mps + one world step
+    tdma_slot_s: NonNeg = 0.0
 
 
 class Noise(_S):
@@ -297,13 +325,52 @@ def _key_of(err: msgspec.ValidationError) -> tuple[str, str]:
     return key, problem
 
 
+def _choices(key: str, problem: str) -> str:
+    """An enum key's problem with its choices listed (the Literal of that field)."""
+    if not problem.startswith("Invalid enum value"):
+        return problem
+    tp: Any = Scenario
+    for part in key.split("."):
+        fields = {f.name: f.type for f in msgspec.structs.fields(tp)} \
+            if isinstance(tp, type) and issubclass(tp, msgspec.Struct) else {}
+        tp = fields.get(part)
+        args = [a for a in getattr(tp, "__args__", ()) if isinstance(a, type)
+                and issubclass(a, msgspec.Struct)]
+        tp = args[0] if args else tp
+    if getattr(tp, "__origin__", None) is Literal:
+        return f"{problem}; one of {', '.join(map(str, tp.__args__))}"
+    return problem
+
+
+def _fill_preset(data: dict[str, Any]) -> dict[str, Any]:
+    """``channel.preset``'s values under the channel keys not given (raw table)."""
+    ch = data.get("channel")
+    if not isinstance(ch, dict) or not isinstance(ch.get("preset"), str):
+        return data
+    preset = PRESETS.get(ch["preset"])
+    if preset is None:
+        raise ScenarioError("channel.preset", f"unknown preset {ch['preset']!r}; one of "
+                            f"{', '.join(PRESETS)}")
+    return {**data, "channel": {**preset, **ch}}
+
+
+def _check_channel(c: Channel) -> None:
+    air = 8.0 * c.max_packet_bytes / c.bitrate_bps
+    if 0.0 < c.tdma_slot_s < air:
+        raise ScenarioError("channel.tdma_slot_s", f"{c.tdma_slot_s} s is shorter than one "
+                            f"packet's airtime ({c.max_packet_bytes} bytes at "
+                            f"{c.bitrate_bps} bit/s = {air:.3f} s); 0 = automatic")
+
+
 def from_dict(data: dict[str, Any]) -> Scenario:
     """Validate a raw table.  Raises :class:`ScenarioError` naming the key."""
     try:
-        return msgspec.convert(data, Scenario, strict=False)
+        s = msgspec.convert(_fill_preset(data), Scenario, strict=False)
     except msgspec.ValidationError as e:
         key, problem = _key_of(e)
-        raise ScenarioError(key, problem) from None
+        raise ScenarioError(key, _choices(key, problem)) from None
+    _check_channel(s.channel)
+    return s
 
 
 def parse_value(text: str) -> Any:

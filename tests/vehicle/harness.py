@@ -205,7 +205,7 @@ class Harness:
         self.sc, self.dt, self.t = sc, dt, 0.0
         self.world = FakeWorld(sc, poses, circles, seed, move_frac, img_sd)
         self.ids = sorted(poses)
-        self.channel = AcousticChannel(sc.channel, stream(seed, "channel"), self.ids)
+        self.channel = AcousticChannel(sc.channel, stream(seed, "channel"), self.ids, seed=seed)
         make = vehicle_factory or (lambda v: Vehicle(v, sc, stream(seed, "vehicle", v), algo))
         self.vehicles = {v: make(v) for v in self.ids}
         self.timers: dict[int, dict[str, float]] = {v: {} for v in self.ids}

@@ -15,6 +15,8 @@ from shoal.scenario import Channel
 
 
 def make(n=5, seed=0, **cfg):
+    """A channel of the per-link model (the shared medium off: tests/world/test_medium.py)."""
+    cfg.setdefault("collisions", "none")
     return AcousticChannel(Channel(**cfg), stream(seed, "channel"), vehicle_ids(n))
 
 

@@ -43,6 +43,7 @@ from .events import (
     TimerEvent,
     Transmit,
 )
+from .mac import make_mac
 from .membership import Membership, newer
 from .motion import MotionContext, control_loop, mission
 from .planning import Algorithms, EpochPlan, default_algorithms, make_plan
@@ -96,7 +97,7 @@ class Vehicle(Coordination):
         self.outcome: str | None = None
         self.members = Membership(self.vid, sc.strategy.lost_after_s)
         self.counters: Counter[str] = Counter()
-        self.txq = TxQueue(sc.channel.bitrate_bps)
+        self.txq = TxQueue(sc.channel.bitrate_bps, make_mac(self.vid, sc))
         self.driver = Driver(sc, self._cmd, lambda at: self._timer("cmd", at), self._odometry)
         self._out: list = []
         self._seq = 0
@@ -442,11 +443,12 @@ class Vehicle(Coordination):
             self._timer("repair", heap[0][0])
 
     def _hb_gap(self) -> float:
-        """Least spacing of two heartbeats: HB_DUTY airtimes of one (roster-sized)."""
+        """Least spacing of two heartbeats: HB_DUTY airtimes of one (roster-sized), as the MAC
+        counts airtime (a TDMA vehicle has one slot per frame)."""
         n = len(self.roster)
         if self._gap[0] != n:
             size = ac.hb_size(n, ac.best_age_bits(n, self.sc.channel.max_packet_bytes))
-            self._gap = (n, HB_DUTY * GUARD * self.txq.airtime(size))
+            self._gap = (n, HB_DUTY * GUARD * self.txq.cost(size))
         return self._gap[1]
 
     def _heartbeat(self) -> bytes:

@@ -7,7 +7,8 @@ packets wait here and one is released when the previous one's airtime is over
 announcements, joins) go before table fragments; a packet queued under a ``key`` replaces
 the one queued under the same key (e.g. only the newest heartbeat is sent); a packet queued
 with a ``cancel`` predicate is dropped unsent if the predicate holds when its turn comes
-(a repair that someone else already sent).
+(a repair that someone else already sent).  A MAC (:mod:`shoal.vehicle.mac`) may hold the
+head packet back until the moment it allows (a backoff, the vehicle's TDMA slot).
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import heapq
 import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
+
+from .mac import NoMac
 
 GUARD = 1.05
 CONTROL, DATA = 0, 1
@@ -35,8 +38,9 @@ class TxQueue:
     """Items in a heap by (prio, order) with a key index, so a put, a replace and a pop are
     O(log n) (a 1000-vehicle swarm queues hundreds of repair fragments per vehicle)."""
 
-    def __init__(self, bitrate_bps: float):
+    def __init__(self, bitrate_bps: float, mac=None):
         self.bitrate = float(bitrate_bps)
+        self.mac = mac if mac is not None else NoMac()
         self._heap: list[tuple[int, int, _Item]] = []
         self._live: dict[int, _Item] = {}  # order -> item still queued
         self._keyed: dict[object, _Item] = {}
@@ -49,6 +53,10 @@ class TxQueue:
 
     def airtime(self, nbytes: int) -> float:
         return 8.0 * nbytes / self.bitrate
+
+    def cost(self, nbytes: int) -> float:
+        """Mean medium time a packet of ``nbytes`` takes under the MAC (its airtime without)."""
+        return self.mac.cost(self.airtime(nbytes))
 
     def put(self, payload: bytes, prio: int = DATA, key: object = None, phase: str = "",
             cancel: Callable[[], bool] | None = None) -> None:
@@ -82,13 +90,20 @@ class TxQueue:
         """Packets whose turn has come by ``now`` (at most one per elapsed airtime)."""
         out = []
         while self._live and self.free_at <= now + 1e-9:
-            _, order, it = heapq.heappop(self._heap)
+            _, order, it = self._heap[0]
             if self._live.get(order) is not it:
+                heapq.heappop(self._heap)
                 continue  # cleared
+            at = self.mac.release_at(now, self.airtime(len(it.payload)))
+            if at > now + 1e-9:
+                self.free_at = at  # the MAC's moment: the vehicle's tx timer wakes it then
+                break
+            heapq.heappop(self._heap)
             self._drop(it)
             if it.cancel is not None and it.cancel():
                 self.cancelled += 1
                 continue
             self.free_at = max(now, self.free_at) + GUARD * self.airtime(len(it.payload))
+            self.mac.sent(now, self.airtime(len(it.payload)))
             out.append((it.payload, it.phase))
         return out
