@@ -15,7 +15,10 @@ and the supervisor's process records.  Positions are ground truth in the world f
   neighbour table + the bottleneck-optimal longest leg (``shoal.assign.plan(...,
   "bottleneck")`` on the true initial positions) at full speed.  A neighbour table is
   counted as ONE full acoustic packet (``channel.max_packet_bytes``): the smallest a table
-  can cost when it does not fit in less, so the bound stays a lower bound.
+  can cost when it does not fit in less, so the bound stays a lower bound.  On a shared
+  medium (``channel.collisions`` not "none") the N tables cross ONE medium, one at a time
+  (two overlapping arrivals are lost at a receiver that needs both), so the term is N such
+  packets' airtime (docs/metrics.md).
 """
 
 from __future__ import annotations
@@ -73,11 +76,12 @@ def lower_bound(s: sc.Scenario, initial: dict) -> tuple[float, dict]:
     pat = pattern.make_pattern(s.pattern.kind, s.pattern.d_e, s.pattern.phi_e_deg)
     longest = float(assign.plan(ids, pts, pat, "bottleneck").longest)
     scan_s = float(metrics.scan_time(s.vehicle.yaw_rate_deg_s))
-    table_bytes = int(s.channel.max_packet_bytes)
+    tables = s.swarm.count if s.channel.collisions != "none" else 1
+    table_bytes = int(s.channel.max_packet_bytes) * tables
     t_lb = float(metrics.t_lower_bound(
         scan_s=scan_s, table_bytes=table_bytes, bitrate_bps=s.channel.bitrate_bps,
         longest_leg_m=longest, v_max=s.vehicle.max_speed))
-    return t_lb, {"scan_s": scan_s, "table_bytes": table_bytes,
+    return t_lb, {"scan_s": scan_s, "table_bytes": table_bytes, "tables_on_medium": tables,
                   "table_airtime_s": table_bytes * 8 / s.channel.bitrate_bps,
                   "bottleneck_longest_leg_m": longest,
                   "leg_s": longest / s.vehicle.max_speed}

@@ -126,7 +126,10 @@ def test_lower_bound_arithmetic(synthetic):
     s, _, out = build(syn)
     parts = out["t_lb_parts"]
     assert parts["scan_s"] == pytest.approx(23 * 15 / s.vehicle.yaw_rate_deg_s)
-    assert parts["table_airtime_s"] == pytest.approx(64 * 8 / 500.0)
+    # a shared medium (the default): every vehicle's table crosses it, one at a time
+    n = s.swarm.count
+    assert s.channel.collisions != "none" and parts["tables_on_medium"] == n
+    assert parts["table_airtime_s"] == pytest.approx(n * 64 * 8 / 500.0)
     assert out["t_lb_s"] == pytest.approx(parts["scan_s"] + parts["table_airtime_s"]
                                           + parts["bottleneck_longest_leg_m"] / 0.5)
     ids = [VehicleId(v) for v in syn.ids]
