@@ -1,6 +1,7 @@
 """Cost of the sharing phase (Alg. 1 line 4 + digest agreement), in memory, real channel model.
 
     /work/venv/bin/python bench/sharing.py [--n 6 10 21 55] [--seeds 5] [--loss 0.2]
+    /work/venv/bin/python bench/sharing.py --macs none aloha csma tdma [--max-s 1200]
 
 For each swarm size N and seed: N vehicles spawned at random (density kept constant: a
 square of side 3 * sqrt(N) m, Assumption 1 holds), the default channel (500 bit/s, 64-byte
@@ -10,6 +11,11 @@ the ``share`` phase: transmissions and bytes it put on the medium (its own table
 of others' tables, heartbeats); and the sim seconds from the last vehicle entering
 ``share`` (the last scan finished) until the last vehicle planned (agreement reached by
 everyone).  Prints a markdown table (mean over seeds; max over vehicles and seeds).
+
+With ``--macs``: the shared medium on (``channel.collisions = "overlap"``, half-duplex
+modems) and one row per N and MAC (``channel.mac``), with the packets lost at the receivers
+to collisions and to half-duplex per vehicle (until the last plan); a run that has not
+agreed by ``--max-s`` sim seconds counts as not agreed.
 """
 
 from __future__ import annotations
@@ -37,10 +43,12 @@ def _harness():
     return mod.Harness
 
 
-def one(n: int, seed: int, loss: float) -> dict:
+def one(n: int, seed: int, loss: float, mac: str | None = None, max_s: float = 3000.0
+        ) -> dict:
     side = 3.0 * math.sqrt(n)
+    channel = {"loss": loss, "collisions": "none"} if mac is None else {"loss": loss, "mac": mac}
     sc = scenario.from_dict({
-        "name": f"share-{n}", "seed": seed, "channel": {"loss": loss},
+        "name": f"share-{n}", "seed": seed, "channel": channel,
         "swarm": {"count": n, "spawn": {"area": [[0.0, 0.0], [side, side]],
                                         "min_separation": 1.5}}})
     poses = {p.id: (p.x, p.y, p.heading_deg) for p in spawn.initial_poses(sc)}
@@ -55,17 +63,21 @@ def one(n: int, seed: int, loss: float) -> dict:
                 planned[v] = h.t
         return len(planned) == n
 
-    h.run(3000, stop=watch, every=0.1)
+    h.run(max_s, stop=watch, every=0.1)
+    dropped = h.channel.accounting()["packets_dropped"]
     c = [h.vehicles[v].counters for v in h.ids]
     pk = np.array([x["tx_packets_share"] for x in c])
     by = np.array([x["tx_bytes_share"] for x in c])
     epochs = {h.vehicles[v].epoch for v in h.ids}
     return {"ok": len(planned) == n and len(epochs) == 1,
+            "coll": dropped.get("collision", 0) / n, "hd": dropped.get("half_duplex", 0) / n,
             "pk_mean": pk.mean(), "pk_max": pk.max(), "by_mean": by.mean(), "by_max": by.max(),
             "t_agree": max(planned.values()) - max(entered.values()) if planned else math.nan,
             "t_plan": max(planned.values()) if planned else math.nan,
             "frags": float(np.mean([len(ac.encode_table(
-                (0, 0), v, h.vehicles[v].sharing.tables[v], 64)) for v in h.ids]))}
+                (0, 0), v, h.vehicles[v].sharing.tables[v], 64)) for v in h.ids
+                if h.vehicles[v].sharing is not None and v in h.vehicles[v].sharing.tables]
+                or [math.nan]))}
 
 
 def main() -> int:
@@ -73,7 +85,12 @@ def main() -> int:
     p.add_argument("--n", type=int, nargs="+", default=[6, 10, 21, 55])
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--loss", type=float, default=0.2)
+    p.add_argument("--macs", nargs="+", choices=scenario.MACS[1:],
+                   help="shared medium on, one row per MAC")
+    p.add_argument("--max-s", type=float, default=3000.0, help="sim seconds per run, at most")
     a = p.parse_args()
+    if a.macs:
+        return medium_table(a)
     print(f"sharing phase, channel 500 bit/s, 64-byte packets, loss {a.loss:.0%}, "
           f"{a.seeds} seeds per N\n")
     print("| N | agreed | table frags | packets/vehicle mean (max) | bytes/vehicle mean (max) "
@@ -95,6 +112,29 @@ def main() -> int:
               f"({mx('pk_max'):.0f}) | {m('by_mean'):.0f} ({mx('by_max'):.0f}) | "
               f"{m('t_agree'):.1f} ({mx('t_agree'):.1f}) | {m('t_plan'):.1f} | {wall:.1f} |")
         sys.stdout.flush()
+    return 0
+
+
+def medium_table(a) -> int:
+    print(f"sharing phase on one shared medium (collisions overlap, half-duplex), 500 bit/s, "
+          f"64-byte packets, loss {a.loss:.0%}, {a.seeds} seeds, runs cut at {a.max_s:.0f} s\n")
+    print("| N | MAC | agreed | sim s to agreement mean (max) | packets/vehicle mean (max) "
+          "| collisions/vehicle | half-duplex/vehicle | wall s/run |")
+    print("|---|---|---|---|---|---|---|---|")
+    for n in a.n:
+        for mac in a.macs:
+            t0 = time.perf_counter()
+            rows = [one(n, seed, a.loss, mac, a.max_s) for seed in range(a.seeds)]
+            wall = (time.perf_counter() - t0) / a.seeds
+            ok = [r for r in rows if r["ok"]]
+            t = [r["t_agree"] for r in ok]
+            ts = f"{np.mean(t):.1f} ({np.max(t):.1f})" if t else "-"
+            print(f"| {n} | {mac} | {len(ok)}/{len(rows)} | {ts} | "
+                  f"{np.mean([r['pk_mean'] for r in rows]):.1f} "
+                  f"({np.max([r['pk_max'] for r in rows]):.0f}) | "
+                  f"{np.mean([r['coll'] for r in rows]):.1f} | "
+                  f"{np.mean([r['hd'] for r in rows]):.1f} | {wall:.1f} |")
+            sys.stdout.flush()
     return 0
 
 

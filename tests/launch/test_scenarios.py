@@ -118,3 +118,33 @@ def test_unreadable_file_exits_2(tmp_path):
     bad.write_text("name = [unclosed\n")
     r = run_cli("run", str(bad), "--dry-run")
     assert r.returncode == 2 and "TOML" in r.stderr
+
+
+def test_unknown_channel_preset_or_mac_exits_2_listing_the_choices():
+    r = run_cli("run", "paper-blender-6", "--set", "channel.preset=whoi", "--dry-run")
+    assert r.returncode == 2
+    assert "channel.preset" in r.stderr and "micromodem-psk1" in r.stderr and "m64" in r.stderr
+    r = run_cli("run", "paper-blender-6", "--set", "channel.mac=token-ring", "--dry-run")
+    assert r.returncode == 2
+    assert "channel.mac" in r.stderr and all(m in r.stderr for m in ("aloha", "csma", "tdma"))
+
+
+def test_tdma_slot_shorter_than_one_airtime_exits_2_naming_the_key():
+    r = run_cli("run", "paper-blender-6", "--set", "channel.tdma_slot_s=0.5", "--dry-run")
+    assert r.returncode == 2 and "channel.tdma_slot_s" in r.stderr and "airtime" in r.stderr
+    r = run_cli("run", "paper-blender-6", "--set", "channel.tdma_slot_s=1.2", "--dry-run")
+    assert r.returncode == 0, r.stderr
+
+
+def test_a_preset_fills_only_the_keys_not_given():
+    from shoal import scenario as sc
+
+    s, _ = scenarios.load("paper-blender-6", ["channel.preset=m64"])
+    assert (s.channel.bitrate_bps, s.channel.max_packet_bytes, s.channel.range_m) == \
+        (64.0, 64, 200.0)
+    s, _ = scenarios.load("paper-blender-6", ["channel.preset=nanomodem", "channel.loss=0.05"])
+    assert (s.channel.bitrate_bps, s.channel.range_m, s.channel.loss) == (640.0, 2000.0, 0.05)
+    for name, values in sc.PRESETS.items():
+        s, _ = scenarios.load("paper-blender-6", [f"channel.preset={name}"])
+        assert {k: getattr(s.channel, k) for k in values} == values
+    assert sc.PRESETS["default"] == {k: getattr(sc.Channel(), k) for k in sc.PRESETS["default"]}
