@@ -66,6 +66,8 @@ def test_aloha_backoff_comes_from_the_vehicles_mac_stream():
     c = make_mac(3, sc)
     ta = [a.release_at(10.0, 1.0) for _ in range(3)]
     assert ta[0] == ta[1] == ta[2] > 10.0  # drawn once per packet
-    a.sent(ta[0]); b.release_at(10.0, 1.0); b.sent(ta[0])
+    a.sent(ta[0])
+    b.release_at(10.0, 1.0)
+    b.sent(ta[0])
     assert a.release_at(20.0, 1.0) == b.release_at(20.0, 1.0) != c.release_at(20.0, 1.0)
     assert a.release_at(20.0, 1.0) - 20.0 <= a.window
