@@ -3,7 +3,9 @@
 Five vehicles in a 10 m square (every one sees the others), heartbeats every 3 s and loss
 declared after 12 s of silence, rtf 50: a clean run completes in ~45 s of sim time (~1 s of
 wall time in-process, ~5 s with processes).  ``tolc-uncross``: legs that cross are swapped
-(with crossing legs, rebuilt formations collide more; docs/reliability.md).
+(with crossing legs, rebuilt formations collide more; docs/reliability.md).  The per-link
+channel (``collisions = "none"``): a 12 s ``lost_after_s`` is shorter than the heartbeat
+spacing a 5-vehicle TDMA frame allows on one shared medium (docs/channel.md).
 """
 
 import json
@@ -30,6 +32,8 @@ lost_after_s = 12.0
 [run]
 rtf = 50.0
 max_sim_s = 700.0
+[channel]
+collisions = "none"
 """
 
 

@@ -2,6 +2,10 @@
 
 Safety property checked everywhere (:func:`assert_safe`): every plan made in one epoch, by
 whichever vehicle, comes from the same digest and is the same plan (same ords, same slots).
+
+These swarms run on the per-link channel (``channel.collisions = "none"``, what they were
+written for: their time bounds assume each modem has the water to itself); the shared
+medium's swarms are in test_swarm_medium.py.
 """
 
 import sys
@@ -26,6 +30,7 @@ def make(n: int, seed: int, **sections) -> tuple[scenario.Scenario, dict]:
                                            "min_separation": 2.0}}}
     for k, v in sections.items():
         raw[k] = v
+    raw["channel"] = {"collisions": "none", **raw.get("channel", {})}
     sc = scenario.from_dict(raw)
     poses = {p.id: (p.x, p.y, p.heading_deg) for p in spawn.initial_poses(sc)}
     return sc, poses
@@ -121,10 +126,13 @@ def test_lost_peer_triggers_rebuild_with_n_minus_1_distinct_slots(seed, victim):
 
 def test_multi_hop_line_agrees_without_false_losses():
     """Acoustic range 6 m, vehicles 5 m apart on a line: each hears only its neighbours.
-    Tables, agreement and liveness must all travel multi-hop; nobody may be declared lost."""
+    Tables, agreement and liveness must all travel multi-hop; nobody may be declared lost.
+    Per-link channel (``collisions = "none"``): on one shared medium a multi-hop line's
+    liveness gossip is too slow for ``lost_after_s`` (docs/channel.md, "Not modelled")."""
     n = 7
     poses = {v: (5.0 * (v - 1), 0.5 * (v % 2), 0.0) for v in range(1, n + 1)}
-    sc = scenario.from_dict({"name": "line", "seed": 2, "channel": {"range_m": 6.0},
+    sc = scenario.from_dict({"name": "line", "seed": 2,
+                             "channel": {"range_m": 6.0, "collisions": "none"},
                              "swarm": {"count": n, "positions": [list(p) for p in
                                                                  poses.values()]}})
     h = Harness(sc, poses, seed=2, algo=ALGO)

@@ -15,7 +15,7 @@ from test_swarm import ALGO, assert_safe, make, planned_same_epoch  # noqa: E402
 
 
 def agree(n, seed, **channel):
-    sc, poses = make(n, seed, channel=channel)
+    sc, poses = make(n, seed, channel={"collisions": "overlap", **channel})
     h = Harness(sc, poses, seed=seed, algo=ALGO)
     h.run(900, stop=planned_same_epoch)
     assert planned_same_epoch(h), h.phases()
@@ -44,7 +44,7 @@ def test_tdma_never_collides_in_a_fully_connected_swarm(seed):
 
 
 def test_tdma_releases_only_inside_the_own_slot():
-    sc, _ = make(6, 0)
+    sc, _ = make(6, 0, channel={"collisions": "overlap"})
     mac = make_mac(3, sc)
     assert isinstance(mac, Tdma) and mac.index == 2
     slot, air = slot_s(sc), 8 * 64 / 500.0
@@ -61,7 +61,7 @@ def test_tdma_releases_only_inside_the_own_slot():
 
 
 def test_aloha_backoff_comes_from_the_vehicles_mac_stream():
-    sc, _ = make(6, 4, channel={"mac": "aloha"})
+    sc, _ = make(6, 4, channel={"mac": "aloha", "collisions": "overlap"})
     a, b = make_mac(2, sc), make_mac(2, sc)
     c = make_mac(3, sc)
     ta = [a.release_at(10.0, 1.0) for _ in range(3)]
