@@ -163,7 +163,8 @@ def _phase_stats(durations: dict[int, dict[str, float]]) -> dict:
     phases = sorted({p for d in durations.values() for p in d})
     out = {}
     for p in phases:
-        vals = np.array([d.get(p, 0.0) for d in durations.values()], float)
+        # by vehicle id: the mean must not depend on which vehicle's status came first
+        vals = np.array([durations[v].get(p, 0.0) for v in sorted(durations)], float)
         out[p] = {"mean": float(vals.mean()), "max": float(vals.max())}
     return out
 

@@ -18,7 +18,9 @@ from shoal.vehicle.events import RxBatch, RxEvent, SenseEvent, SetTimer
 
 
 def _run(n=30, until=15.0):
-    base, _ = scenarios.load("paper-matlab-10")
+    # the per-link channel: a batch needs several receptions in one step, which the shared
+    # medium's TDMA (one sender at a time) never gives
+    base, _ = scenarios.load("paper-matlab-10", ["channel.collisions=none"])
     r = inproc.InprocRun(sc.from_dict(sc.to_dict(scaling.scaled(base, n, 2.0))), "batch",
                          None, record=False)
     while r.world.t < until:

@@ -139,11 +139,13 @@ def test_a_fig7_run_whose_slot_lay_on_a_rock_now_plans_clear_of_it(seed, tmp_pat
         slots = np.array([v["slot"] for v in s["vehicles"]])
         return float(signed_clearance(slots, s["_scenario"].obstacles).min())
 
-    s = fig7.summary(seed, tmp_path / "share")
+    # the per-link channel the seeds were picked on (the shared medium changes the run)
+    s = fig7.summary(seed, tmp_path / "share", ["channel.collisions=none"])
     m = s["metrics"]
     assert s["converged"] and gap(s) > 1.0, gap(s)
     assert m["max_rel_distance_error"] < 0.25 and m["max_rel_angle_error"] < 0.40, m
-    paper = fig7.summary(seed, tmp_path / "none", ["strategy.rocks=none"])
+    paper = fig7.summary(seed, tmp_path / "none", ["strategy.rocks=none",
+                                                   "channel.collisions=none"])
     assert gap(paper) < 0.5, gap(paper)
 
 

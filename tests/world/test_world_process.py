@@ -102,6 +102,7 @@ sync = "none"
 [channel]
 loss = 0.3
 bitrate_bps = 4000.0
+collisions = "none"  # hand-made vehicles send at once: the per-link channel's accounting
 [camera]
 range_m = 7.0
 """
