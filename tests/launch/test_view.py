@@ -70,7 +70,9 @@ class Proc:
                 self.p.wait()
 
 
+# the per-link channel: on the shared medium (TDMA) the plan comes after 50 sim s
 RUN_ARGS = ["reef-10", "--inproc", "--video", "--rtf", "20", "--set", "run.max_sim_s=50",
+            "--set", "channel.collisions=none",
             "--fault", "loss:0.6:10@15", "--progress", "never"]
 
 
