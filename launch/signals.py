@@ -10,6 +10,7 @@ the lock that ``wait`` holds - the process deadlocks and ignores every later SIG
 from __future__ import annotations
 
 import faulthandler
+import os
 import signal
 import sys
 import time
@@ -17,29 +18,46 @@ from contextlib import contextmanager
 
 
 class StopFlag:
-    """Set once by a signal (or by :meth:`set` from any thread); polled by the main loops."""
+    """Set once by a signal (or by :meth:`set` from any thread); polled by the main loops.
 
-    def __init__(self) -> None:
+    With a wakeup pipe (:func:`stop_on_signals`) :meth:`is_set` also reads it: CPython's C
+    handler writes the signal's number there from whichever thread the kernel picked, while
+    the Python handler waits for the main thread to notice - which it did not, twice, in a
+    queue's timed wait (an agent ignored SIGTERM for 10 s and was SIGKILLed)."""
+
+    def __init__(self, wakeup: int | None = None, sigs=()) -> None:
         self._set = False
+        self._wakeup, self._sigs = wakeup, {int(x) for x in sigs}
 
     def set(self, *_: object) -> None:
         self._set = True
 
     def is_set(self) -> bool:
+        if not self._set and self._wakeup is not None:
+            try:
+                got = os.read(self._wakeup, 512)
+            except BlockingIOError:
+                got = b""
+            if self._sigs & set(got):
+                self._set = True
         return self._set
 
     def wait(self, seconds: float) -> bool:
         """Sleep ``seconds`` (a signal's handler runs meanwhile); returns :meth:`is_set`."""
-        if not self._set:
+        if not self.is_set():
             time.sleep(seconds)
-        return self._set
+        return self.is_set()
 
 
 def stop_on_signals(sigs=(signal.SIGTERM, signal.SIGINT)) -> StopFlag:
     """A :class:`StopFlag` that ``sigs`` set (call from the main thread)."""
-    flag = StopFlag()
+    r, w = os.pipe()
+    os.set_blocking(r, False)
+    os.set_blocking(w, False)
+    flag = StopFlag(r, sigs)
     for sig in sigs:
         signal.signal(sig, flag.set)
+    signal.set_wakeup_fd(w, warn_on_full_buffer=False)
     return flag
 
 

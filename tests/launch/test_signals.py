@@ -116,3 +116,22 @@ s.close()
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     n, others_blocked, main_free = r.stdout.split()
     assert int(n) > 0 and others_blocked == "True" and main_free == "True", r.stderr
+
+
+def test_a_sigterm_that_a_zenoh_thread_took_still_sets_the_stop_flag():
+    """The C handler writes to the wakeup pipe from any thread: a SIGTERM delivered to a
+    thread other than the main one (pthread_kill) is seen by StopFlag.is_set at once."""
+    code = r"""
+import signal, threading, time
+from shoal.launch.signals import stop_on_signals
+flag = stop_on_signals()
+done = threading.Event()
+t = threading.Thread(target=done.wait)
+t.start()
+signal.pthread_kill(t.ident, signal.SIGTERM)   # delivered to that thread, not the main one
+time.sleep(0.05)
+print(flag.is_set())
+done.set(); t.join()
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=30)
+    assert r.stdout.split() == ["True"], r.stderr
