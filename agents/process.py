@@ -38,7 +38,7 @@ from shoal.vehicle.machine import Vehicle
 
 EXIT_USAGE, EXIT_CONNECT = 2, 3
 FIFO_CAPACITY = 10_000
-IDLE_S = 0.05
+IDLE_S = 0.002
 CLOSE_TIMEOUT_S = 4.0
 
 
@@ -172,8 +172,12 @@ class Agent:
         self.pub["status"].put(wire.encode(st))
 
     def loop(self, stop: StopFlag) -> None:
+        """Poll without blocking and sleep ``IDLE_S`` between polls: a signal interrupts a
+        sleep for certain, where an agent blocked in the queue's timed wait was seen to
+        miss its SIGTERM (SIGKILLed at the end of a run, 3 times in ~10 full test runs)."""
         while not stop.is_set():
-            self.poll(timeout=IDLE_S)
+            if not self.poll():
+                stop.wait(IDLE_S)
 
 
 def main(args: argparse.Namespace) -> int:
