@@ -1,0 +1,72 @@
+"""In-process digests of the reference scenarios: the check that a refactor keeps behaviour.
+
+    python bench/digests.py                      # print a table of digests
+    python bench/digests.py --save bench/digests.json
+    python bench/digests.py --check bench/digests.json   # exit 1 naming what changed
+
+Each run is ``shoal run NAME --inproc --seed S`` in its own process; the digest
+is the SHA-256 of its ``summary.json`` without the wall-clock keys
+(:func:`shoal.launch.summary.without_wall_clock`, the output folder's name replaced), so two digests are equal exactly when the
+runs are bit for bit the same.  ``--jobs`` runs that many at once (default 2: two cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import subprocess
+import sys
+import tempfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+from shoal.launch import summary as sm
+
+CASES = [("paper-blender-6", 1), ("paper-blender-6", 2), ("paper-matlab-10", 1),
+         ("paper-matlab-10", 3), ("open-water-10", 1), ("reef-10", 1), ("swarm-21", 1)]
+
+
+def digest(name: str, seed: int, sets: list[str]) -> tuple[str, dict]:
+    with tempfile.TemporaryDirectory() as tmp:
+        argv = [sys.executable, "-m", "shoal.launch.cli", "run", name, "--inproc",
+                "--progress", "never", "--seed", str(seed), "--out", tmp]
+        for kv in sets:
+            argv += ["--set", kv]
+        r = subprocess.run(argv, capture_output=True, text=True)
+        try:
+            s = json.loads((Path(tmp) / "summary.json").read_text())
+        except (OSError, json.JSONDecodeError):
+            return f"no-summary(exit {r.returncode})", {}
+    s = sm.without_wall_clock(s)
+    text = json.dumps(s, sort_keys=True, separators=(",", ":")).replace(tmp, "OUT")
+    return hashlib.sha256(text.encode()).hexdigest()[:16], s
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("names", nargs="*", help="NAME:SEED cases (default: the reference set)")
+    ap.add_argument("--save", type=Path)
+    ap.add_argument("--check", type=Path)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--set", action="append", default=[], dest="sets")
+    a = ap.parse_args(argv)
+    cases = [(n.split(":")[0], int(n.split(":")[1])) for n in a.names] or CASES
+    with ThreadPoolExecutor(a.jobs) as pool:
+        out = list(pool.map(lambda c: digest(c[0], c[1], a.sets), cases))
+    got = {f"{n}:{s}": d for (n, s), (d, _) in zip(cases, out)}
+    want = json.loads(a.check.read_text()) if a.check else {}
+    bad = 0
+    print(f"{'case':<22} {'digest':<18} {'t_cvg':>7}  check")
+    for (key, d), (_, s) in zip(got.items(), out):
+        mark = "" if not want else ("same" if want.get(key) == d else "CHANGED")
+        bad += mark == "CHANGED"
+        t = s.get("t_cvg_s")
+        print(f"{key:<22} {d:<18} {t if t is not None else '-':>7}  {mark}")
+    if a.save:
+        a.save.write_text(json.dumps(got, indent=1) + "\n")
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
