@@ -420,11 +420,14 @@ def _check_channel(c: Channel) -> None:
 
 
 def from_dict(data: dict[str, Any]) -> Scenario:
-    """Resolve the profile (:func:`resolve_profile`) and validate a raw table.  Raises
+    """Resolve the profile (:func:`resolve_profile`), expand ``[generate]``
+    (:func:`shoal.generate.expand`) and validate a raw table.  Raises
     :class:`ScenarioError` naming the key."""
-    data = resolve_profile(data)
+    from . import generate  # [generate] rock fields and spawn layouts (imports this module)
+
+    data = generate.expand(_fill_preset(resolve_profile(data)))
     try:
-        s = msgspec.convert(_fill_preset(data), Scenario, strict=False)
+        s = msgspec.convert(data, Scenario, strict=False)
     except msgspec.ValidationError as e:
         key, problem = _key_of(e)
         raise ScenarioError(key, _choices(key, problem)) from None
