@@ -194,13 +194,16 @@ def longest_leg_floor(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pat
 
 def plan(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pattern,
          method: str = "tolc", *, crossings: bool = True,
-         offset: tuple[float, float] = (0.0, 0.0)) -> Plan:
+         offset: tuple[float, float] = (0.0, 0.0), turn_deg: float = 0.0) -> Plan:
     """Place ``pattern`` on ``points`` (eq. 5) and assign slots by ``method`` (module doc).
 
     ``crossings=False`` skips the exact crossing count (``Plan.crossings`` is then -1): with
     TOLC's long legs it costs more than the assignment itself at 10^5 vehicles.
     ``offset`` (pattern frame, m; a deviation for dead hulls, :mod:`shoal.clearing`) moves
     the slots' centroid off the points' centroid; the assignment is made to the moved slots.
+    ``turn_deg`` turns the pattern frame from eq. 5's axis (counter-clockwise, about the
+    centroid; a deviation for known rocks, :mod:`shoal.vehicle.posing`); ``offset`` is then
+    in the turned frame.  0 is eq. 5, bit for bit.
     """
     p = _validate(ids, points, method)
     off = np.asarray(offset, dtype=float).reshape(2)
@@ -212,6 +215,8 @@ def plan(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pattern,
     sorted_ids = np.asarray(ids, dtype=np.int64)[order]
     ps = p[order]
     origin, axis = pattern_pose(ps, keys=sorted_ids)
+    if turn_deg:
+        axis = axis + math.radians(float(turn_deg))
     slots = pattern.slots(n)
     f = slots.xy - slots.xy.mean(axis=0) + off     # slot centroid on the points' centroid
     ppf = to_pattern_frame(ps, origin, axis)

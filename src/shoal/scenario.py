@@ -116,9 +116,11 @@ class Strategy(_S):
     #: a loop's scan: "stop" = turn, stop, frame at each heading (Alg. 2); "sweep" = frames
     #: while turning through them (docs/performance.md)
     scan_motion: Literal["stop", "sweep"] = "sweep"
-    #: "share": the tables carry the rock points each scan saw and the plan keeps every
-    #: slot off them (shoal.vehicle.rocks, docs/vehicle.md); "none": sightings only (paper)
-    rocks: Literal["share", "none"] = "share"
+    #: "share": the tables carry the rock points each scan saw and the plan chooses the
+    #: pattern's pose (turn + shift) that keeps every slot off them (shoal.vehicle.posing,
+    #: issue #14); "shift": the same tables, eq. 5's pose moved by the least translation
+    #: only (before #14, shoal.vehicle.rocks); "none": sightings only (paper)
+    rocks: Literal["share", "shift", "none"] = "share"
     #: the consensus baseline's end: "formation" = a vehicle that meets its stop test
     #: reports arrived but re-checks, and loops again while its estimate is off (the run ends
     #: when every vehicle's latest check is within eps_tr: a formation-wide stop, fair to

@@ -268,7 +268,7 @@ class Vehicle(Coordination):
         self.last_scan = res
         self.counters["frames_ok"] += res.frames_ok
         self.counters["headings_missed"] += res.headings_missed
-        rock = rocks.entries(res.obstacles) if self.sc.strategy.rocks == "share" else []
+        rock = rocks.entries(res.obstacles) if self.sc.strategy.rocks != "none" else []
         own = self.sharing.set_own(res.entries() + rock)
         self._set_phase("share")
         self._timer("hb", min(self._timers.get("hb", 1e18), self.now + SHARE_HB_S))

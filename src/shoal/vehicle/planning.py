@@ -33,6 +33,7 @@ from __future__ import annotations
 from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, replace
+from functools import partial
 
 import numpy as np
 
@@ -40,7 +41,7 @@ from shoal.clearing import clear_offset
 from shoal.scenario import Scenario
 from shoal.tolc import to_pattern_frame
 
-from . import rocks
+from . import posing, rocks
 from .acoustic import Entry, Epoch
 
 #: a slot's distance to a hull without a slot, beyond the hull-to-hull contact distance and
@@ -134,7 +135,7 @@ def make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epoc
     try:
         key = (tuple(sorted((int(v), tuple(tuple(e) for e in tables[v])) for v in roster)),
                tuple(epoch), int(digest), sc.pattern, sc.strategy.assignment,
-               hull_clearance(sc), algo)
+               hull_clearance(sc), sc.strategy.rocks, algo)
         hit = _plans.get(key)  # (hashes the key: a TypeError if unhashable)
     except (TypeError, KeyError):  # unhashable or incomplete input: no memo
         return _make_plan(tables, roster, epoch, digest, sc, algo)
@@ -160,10 +161,21 @@ def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epo
     hulls = {int(v): tuple(float(c) for c in xy) for v, xy in sorted(sol.positions.items())
              if int(v) not in members}
     rock = rocks.common_points({v: parts[v][1] for v in members}, sol.positions)
-    off, rock = _clear(p, np.array(list(hulls.values()), dtype=float).reshape(-1, 2), rock,
-                       hull_clearance(sc), rocks.max_shift(sc.pattern.d_e))
-    if off is not None:
-        p = algo.plan(list(members), pts, pat, sc.strategy.assignment, offset=off)
+    dead = np.array(list(hulls.values()), dtype=float).reshape(-1, 2)
+    clearance, shift = hull_clearance(sc), rocks.max_shift(sc.pattern.d_e)
+    off, kept = _clear(p, dead, rock, clearance, shift)
+    best = None
+    if sc.strategy.rocks == "share" and posing.needs_pose(p.slots, rock, clearance) \
+            and not len(kept):  # no shift clears the rocks: turn the pattern (posing.py)
+        best = posing.turned(partial(algo.plan, list(members), pts, pat,
+                                     sc.strategy.assignment), dead, rock, clearance, shift)
+    if best is not None:
+        p, moved, rock = best
+        off = moved if moved != (0.0, 0.0) else None
+    else:
+        rock = kept
+        if off is not None:
+            p = algo.plan(list(members), pts, pat, sc.strategy.assignment, offset=off)
     slot = {v: tuple(float(c) for c in p.slot_of(v)) for v in members}
     return EpochPlan(
         epoch=epoch, digest=digest, members=members, unplaced=unplaced,

@@ -36,6 +36,8 @@ from shoal.graphs import nearest_dist
 ROCK = 0
 #: grid of the points a vehicle shares (m): about a hull length
 CELL_M = 0.5
+#: rock points closer than this in a coordinate count as equal when ordered (m)
+SNAP_M = 1e-6
 #: rock points per table at most (one fragment of a 64-byte packet)
 MAX_ENTRIES = 8
 
@@ -92,7 +94,8 @@ def relevant(points, slots, clearance: float, shift: float, cell: float = CELL_M
     s = np.asarray(slots, dtype=float).reshape(-1, 2)
     if not len(p) or not len(s):
         return np.zeros((0, 2))
-    p = _first_per_cell(p, np.lexsort((p[:, 1], p[:, 0])), cell)
+    g = np.round(p / SNAP_M)  # order on a grid: a tie stays one under frame-solve noise
+    p = _first_per_cell(p, np.lexsort((g[:, 1], g[:, 0])), cell)
     return p[nearest_dist(s, p) <= clearance + shift]
 
 
