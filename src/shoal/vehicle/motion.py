@@ -108,6 +108,7 @@ from shoal.graphs import components, pairs_within
 from shoal.ids import vehicle_ids
 from shoal.scenario import Scenario, eps_tr
 
+from . import routes
 from .detour import detour, escape
 from .estimate import STUCK_LOOPS, Fixes, Progress, blocked_slot, free_goal, inliers
 from .planning import Algorithms, EpochPlan
@@ -240,6 +241,14 @@ def transit(ctx: MotionContext) -> Proc:
     d, eta = ctx.plan.legs[ctx.me]
     if d <= 1e-6:
         return "arrived"
+    reached, res = yield from routes.along(ctx)  # waypoints around known rocks (routes.py)
+    if res is not None:
+        ctx.hampered = True
+        ctx.log.append(f"hampered on the route after {getattr(res, 'travelled_m', 0.0):.2f} m")
+        return "hampered"
+    if reached:  # the last leg of the route, from the dead-reckoned position
+        goal = ctx.slot - ctx.position()
+        d, eta = float(np.hypot(*goal)), heading_of(goal)
     for attempt in range(GIVE_WAY_TRIES + 1):
         stops = ctx.member_stops
         res = yield Move(d, eta, ctx.watch(eta, d))

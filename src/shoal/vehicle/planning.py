@@ -90,6 +90,8 @@ class EpochPlan:
     hulls: Mapping[int, tuple[float, float]] = field(default_factory=dict)  # no slot, seen
     rocks: tuple[tuple[float, float], ...] = ()  # rock points in the tables, common frame
     offset: tuple[float, float] = (0.0, 0.0)  # pattern frame: the move off hulls and rocks
+    #: every rock point in the tables, one per shared cell, common frame (routes.py)
+    reef: tuple[tuple[float, float], ...] = ()
 
     def expected(self, me: int) -> dict[int, tuple[float, float]]:
         """``d*_ij = slot_j - slot_i`` for every other member, keyed by ord_j."""
@@ -161,6 +163,7 @@ def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epo
     hulls = {int(v): tuple(float(c) for c in xy) for v, xy in sorted(sol.positions.items())
              if int(v) not in members}
     rock = rocks.common_points({v: parts[v][1] for v in members}, sol.positions)
+    reef = tuple((float(x), float(y)) for x, y in rocks.reduce(rock))
     dead = np.array(list(hulls.values()), dtype=float).reshape(-1, 2)
     clearance, shift = hull_clearance(sc), rocks.max_shift(sc.pattern.d_e)
     off, kept = _clear(p, dead, rock, clearance, shift)
@@ -184,7 +187,7 @@ def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epo
         parent={v: p.parent_id(v) for v in members}, axis_deg=float(p.axis_deg),
         legs={v: (float(p.legs[v][0]), float(p.legs[v][1])) for v in members},
         hulls=hulls, rocks=tuple((float(x), float(y)) for x, y in rock),
-        offset=off or (0.0, 0.0))
+        offset=off or (0.0, 0.0), reef=reef)
 
 
 def _clear(p, dead: np.ndarray, rock: np.ndarray, clearance: float, shift: float):

@@ -94,9 +94,18 @@ def relevant(points, slots, clearance: float, shift: float, cell: float = CELL_M
     s = np.asarray(slots, dtype=float).reshape(-1, 2)
     if not len(p) or not len(s):
         return np.zeros((0, 2))
-    g = np.round(p / SNAP_M)  # order on a grid: a tie stays one under frame-solve noise
-    p = _first_per_cell(p, np.lexsort((g[:, 1], g[:, 0])), cell)
+    p = reduce(p, cell)
     return p[nearest_dist(s, p) <= clearance + shift]
+
+
+def reduce(points, cell: float = CELL_M) -> np.ndarray:
+    """One point per ``cell`` grid cell: the lowest ``(x, y)`` of the cell (on a
+    :data:`SNAP_M` grid, so a tie stays one under frame-solve noise), in that order."""
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    if not len(p):
+        return np.zeros((0, 2))
+    g = np.round(p / SNAP_M)
+    return _first_per_cell(p, np.lexsort((g[:, 1], g[:, 0])), cell)
 
 
 def common_points(rocks: Mapping[int, Sequence[tuple[float, float]]],
