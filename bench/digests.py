@@ -24,15 +24,28 @@ from pathlib import Path
 from shoal.launch import summary as sm
 
 CASES = [("paper-blender-6", 1), ("paper-blender-6", 2), ("paper-matlab-10", 1),
-         ("paper-matlab-10", 3), ("open-water-10", 1), ("reef-10", 1), ("swarm-21", 1)]
+         ("paper-matlab-10", 3), ("open-water-10", 1), ("reef-10", 1), ("swarm-21", 1),
+         ("paper-matlab-10", 2, "kill:3@40,restart:3@70,pause:5:20@50,loss:0.6:20@30"),
+         ("reef-10", 4, "kill:1@30")]
 
 
-def digest(name: str, seed: int, sets: list[str]) -> tuple[str, dict]:
+def _faults(case) -> list[str]:
+    """``--fault`` arguments of a case ``(name, seed[, "spec,spec"])`` (epoch changes, rejoin
+    and repairs are only exercised under faults)."""
+    return [a for f in case[2].split(",") for a in ("--fault", f)] if len(case) > 2 else []
+
+
+def _key(case) -> str:
+    return f"{case[0]}:{case[1]}" + (f"+{case[2]}" if len(case) > 2 else "")
+
+
+def digest(name: str, seed: int, sets: list[str], faults=()) -> tuple[str, dict]:
     with tempfile.TemporaryDirectory() as tmp:
         argv = [sys.executable, "-m", "shoal.launch.cli", "run", name, "--inproc",
                 "--progress", "never", "--seed", str(seed), "--out", tmp]
         for kv in sets:
             argv += ["--set", kv]
+        argv += list(faults)
         r = subprocess.run(argv, capture_output=True, text=True)
         try:
             s = json.loads((Path(tmp) / "summary.json").read_text())
@@ -53,16 +66,16 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     cases = [(n.split(":")[0], int(n.split(":")[1])) for n in a.names] or CASES
     with ThreadPoolExecutor(a.jobs) as pool:
-        out = list(pool.map(lambda c: digest(c[0], c[1], a.sets), cases))
-    got = {f"{n}:{s}": d for (n, s), (d, _) in zip(cases, out)}
+        out = list(pool.map(lambda c: digest(c[0], c[1], a.sets, _faults(c)), cases))
+    got = {_key(c): d for c, (d, _) in zip(cases, out)}
     want = json.loads(a.check.read_text()) if a.check else {}
     bad = 0
-    print(f"{'case':<22} {'digest':<18} {'t_cvg':>7}  check")
+    print(f"{'case':<28} {'digest':<18} {'t_cvg':>7}  check")
     for (key, d), (_, s) in zip(got.items(), out):
         mark = "" if not want else ("same" if want.get(key) == d else "CHANGED")
         bad += mark == "CHANGED"
         t = s.get("t_cvg_s")
-        print(f"{key:<22} {d:<18} {t if t is not None else '-':>7}  {mark}")
+        print(f"{key[:28]:<28} {d:<18} {t if t is not None else '-':>7}  {mark}")
     if a.save:
         a.save.write_text(json.dumps(got, indent=1) + "\n")
     return 1 if bad else 0

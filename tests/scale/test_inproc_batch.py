@@ -35,7 +35,7 @@ def twins():
 
 def _receive_state(v):
     sh = v.sharing
-    return (v.phase, v.epoch, v.now, dict(v._timers), sorted(v._repairs.items()),
+    return (v.phase, v.epoch, v.now, dict(v.p.timers), sorted(v.tables._repairs.items()),
             v.members.evidence.tolist(), dict(v.members.last_heard),
             Counter({k: n for k, n in v.counters.items() if k.startswith("rx")}),
             None if sh is None else (sorted(sh.tables.items()), dict(sh.announced),

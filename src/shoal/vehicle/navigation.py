@@ -1,0 +1,91 @@
+"""The motion side of one vehicle: compass and odometry from its Senses, the scan, and the
+mission of an agreed plan (transit, then the controller's loop), each run as a procedure
+by the :class:`Driver` (docs/vehicle.md).
+
+It owns the driver's timer ``cmd``, the plans this vehicle made (``plans``, by epoch) and
+the current one's motion context; the vehicle decides when to scan and which plan to fly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from shoal import wire
+from shoal.scenario import Scenario
+
+from .driver import Driver
+from .motion import MotionContext, control_loop, mission
+from .planning import Algorithms, EpochPlan
+from .port import Port
+from .scan import ScanResult, scan
+
+
+class Navigation:
+    def __init__(self, port: Port, sc: Scenario, algo: Algorithms):
+        self.p, self.sc, self.algo = port, sc, algo
+        self.driver = Driver(sc, port.cmd, lambda at: port.timer("cmd", at), self._odometry)
+        self.plan: EpochPlan | None = None
+        self.plans: dict = {}
+        self.ctx: MotionContext | None = None
+        self.last_scan: ScanResult | None = None
+        self.outcome: str | None = None
+        self.compass = 0.0
+        self._odo = np.zeros(2)
+
+    def timers(self) -> dict:
+        return {"cmd": lambda: self.driver.on_deadline(self.p.now)}
+
+    def _odometry(self) -> np.ndarray:
+        return self._odo.copy()
+
+    def on_sense(self, s: wire.Sense, started: bool) -> None:
+        self.compass = float(s.compass_deg)
+        self._odo += np.asarray(s.odom, dtype=float)
+        if started:
+            self.driver.on_sense(s, self.p.now)
+
+    def stop(self) -> None:
+        """Drop the plan and whatever procedure runs (a running move is stopped)."""
+        self.driver.abort()
+        self.plan = self.ctx = None
+        self.outcome = None
+
+    def rescan(self, ids, done: Callable[[ScanResult], None]) -> None:
+        """A new epoch: odometry from here, and a 360-degree scan."""
+        self.zero_odometry()
+        self.driver.run(scan(self.p.vid, set(ids), self.compass), self._scanned(done),
+                        self.p.now)
+
+    def _scanned(self, done):
+        def on_done(res: ScanResult) -> None:
+            self.last_scan = res
+            done(res)
+        return on_done
+
+    def take(self, plan: EpochPlan) -> None:
+        """``plan`` is this epoch's plan (placed in it or not)."""
+        self.plan = self.plans[plan.epoch] = plan
+
+    def fly(self, done: Callable[[str], None], loop: str | None = None) -> None:
+        """Run the plan's mission (or only its controller ``loop`` from here)."""
+        self.ctx = self._context(self.plan)
+        proc = mission(self.ctx) if loop is None else control_loop(self.ctx, loop)
+        self.driver.run(proc, self._flown(done), self.p.now)
+
+    def zero_odometry(self) -> None:
+        self._odo[:] = 0.0
+
+    def _flown(self, done):
+        def on_done(outcome: str) -> None:
+            self.outcome = outcome
+            done(outcome)
+        return on_done
+
+    def _context(self, plan: EpochPlan) -> MotionContext:
+        me = self.p.vid
+        return MotionContext(
+            me=me, plan=plan, sc=self.sc, algo=self.algo, compass=lambda: self.compass,
+            position=lambda: np.asarray(plan.positions[me]) + self._odo,
+            set_phase=self.p.set_phase)
