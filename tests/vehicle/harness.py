@@ -20,16 +20,7 @@ from shoal.world.channel import AcousticChannel
 from shoal import wire
 from shoal.rng import stream
 from shoal.scenario import Scenario
-from shoal.vehicle.events import (
-    Publish,
-    RxEvent,
-    SendCmd,
-    SenseEvent,
-    SetTimer,
-    Start,
-    TimerEvent,
-    Transmit,
-)
+from shoal.vehicle.host import Host
 from shoal.vehicle.machine import Vehicle
 
 BLOCK_S = 0.5
@@ -196,70 +187,73 @@ class Statue:
 
 
 class Harness:
-    """N vehicles + fake world + real channel; :meth:`run` advances the virtual clock."""
+    """N vehicles + fake world + real channel; :meth:`run` advances the virtual clock.
+
+    Each vehicle runs in a :class:`shoal.vehicle.host.Host`, the one driver the agent
+    process and the in-process runner use too: the harness only does the IO (the fake
+    world's Senses and the channel's receptions in, commands and packets out)."""
 
     def __init__(self, sc: Scenario, poses: dict[int, tuple[float, float, float]], *,
                  circles=(), seed: int = 0, algo=None, dt: float = 0.1,
                  start_at: dict[int, float] | None = None, move_frac: float = 0.0,
                  img_sd: float = 0.0, vehicle_factory: Callable | None = None):
-        self.sc, self.dt, self.t = sc, dt, 0.0
+        self.sc, self.dt, self.t, self.k = sc, dt, 0.0, 0
         self.world = FakeWorld(sc, poses, circles, seed, move_frac, img_sd)
         self.ids = sorted(poses)
         self.channel = AcousticChannel(sc.channel, stream(seed, "channel"), self.ids, seed=seed)
         make = vehicle_factory or (lambda v: Vehicle(v, sc, stream(seed, "vehicle", v), algo))
-        self.vehicles = {v: make(v) for v in self.ids}
-        self.timers: dict[int, dict[str, float]] = {v: {} for v in self.ids}
+        self._make = lambda v: Host(v, sc, None, vehicle=make(v), dt=dt)
+        self.hosts = {v: self._make(v) for v in self.ids}
         self.status: dict[int, list[wire.Status]] = {v: [] for v in self.ids}
         self.start_at = {v: 0.0 for v in self.ids} | dict(start_at or {})
         self.started: set[int] = set()
         self.dead: set[int] = set()
         self._next_sense = {v: 0.0 for v in self.ids}
-        self._make = make
         #: every plan any vehicle made: (vid, EpochPlan), in the order they were made
         self.plans: list[tuple[int, object]] = []
+
+    @property
+    def vehicles(self) -> dict:
+        return {v: h.vehicle for v, h in self.hosts.items()}
 
     # -------------------------------------------------------------- plumbing
     def positions(self) -> dict[int, tuple[float, float]]:
         return {v: (b.x, b.y) for v, b in self.world.bodies.items() if v not in self.dead}
 
-    def feed(self, vid: int, event) -> None:
+    def _deliver(self, vid: int, senses=(), rxs=()) -> None:
         if vid in self.dead or vid not in self.started:
             return
-        veh = self.vehicles[vid]
-        before = getattr(veh, "plan", None)
-        actions = veh.handle(event, self.t)
-        plan = getattr(veh, "plan", None)
+        host = self.hosts[vid]
+        before = getattr(host.vehicle, "plan", None)
+        out = host.deliver(self.k, self.t, senses, rxs)
+        plan = getattr(host.vehicle, "plan", None)
         if plan is not None and plan is not before:
             self.plans.append((vid, plan))
-        self._apply(vid, actions)
+        self._apply(vid, out)
 
     def adopt(self, vid: int, plan, loop: str | None = None) -> None:
         """Hand ``plan`` to vehicle ``vid`` directly (no scan, no sharing)."""
         self.started.add(vid)
-        self._apply(vid, self.vehicles[vid].adopt_plan(plan, self.t, loop))
+        self._apply(vid, self.hosts[vid].adopt(plan, self.t, loop))
 
-    def _apply(self, vid: int, actions) -> None:
-        for a in actions:
-            if isinstance(a, SendCmd):
-                assert a.cmd.src == vid
-                self.world.command(vid, a.cmd, self.t)
-            elif isinstance(a, Transmit):
-                assert len(a.payload) <= self.sc.channel.max_packet_bytes
-                self.channel.submit(self.t, vid, a.dst, a.payload, self.positions())
-            elif isinstance(a, SetTimer):
-                self.timers[vid][a.name] = a.at
-            elif isinstance(a, Publish):
-                self.status[vid].append(a.status)
+    def _apply(self, vid: int, msgs) -> None:
+        for m in msgs:
+            if isinstance(m, wire.Cmd):
+                assert m.src == vid
+                self.world.command(vid, m, self.t)
+            elif isinstance(m, wire.Tx):
+                assert len(m.payload) <= self.sc.channel.max_packet_bytes
+                self.channel.submit(self.t, vid, m.dst, m.payload, self.positions())
+            elif isinstance(m, wire.Status):
+                self.status[vid].append(m)
 
     def kill(self, vid: int) -> None:
         self.dead.add(vid)
 
     def restart(self, vid: int) -> None:
         """The vehicle's process restarts: a fresh state machine, same body, same seed."""
-        self.vehicles[vid] = self._make(vid)
-        self.timers[vid] = {}
-        self.feed(vid, SenseEvent(self.world.sense(vid, self.t, None)))
-        self.feed(vid, Start())
+        self.hosts[vid] = self._make(vid)
+        self._deliver(vid, [self.world.sense(vid, self.t, None)])
 
     def plans_by_epoch(self) -> dict:
         out: dict = {}
@@ -269,37 +263,33 @@ class Harness:
 
     def inject(self, vid: int, src: int, payload: bytes) -> None:
         """Deliver an arbitrary payload to ``vid`` as if ``src`` had sent it."""
-        self.feed(vid, RxEvent(wire.Rx(dst=vid, src=src, pid=0, t_sent=self.t, t=self.t,
-                                       payload=payload)))
+        self._deliver(vid, rxs=[wire.Rx(dst=vid, src=src, pid=0, t_sent=self.t, t=self.t,
+                                        payload=payload)])
 
     def step(self) -> None:
+        self.k += 1
         self.t = round(self.t + self.dt, 9)
         w = self.world
         for v in self.ids:
             if v not in self.started and v not in self.dead and self.t >= self.start_at[v]:
                 self.started.add(v)
-                self.feed(v, SenseEvent(w.sense(v, self.t, None)))
-                self.feed(v, Start())
+                self._deliver(v, [w.sense(v, self.t, None)])
         w.step(self.dt)
+        rxs: dict[int, list] = {v: [] for v in self.ids}
         for d in self.channel.poll(self.t, self.positions()):
-            self.feed(d.dst, RxEvent(wire.Rx(dst=d.dst, src=d.src, pid=d.pid, t_sent=d.t_sent,
-                                             t=self.t, payload=d.payload)))
+            rxs[d.dst].append(wire.Rx(dst=d.dst, src=d.src, pid=d.pid, t_sent=d.t_sent,
+                                      t=self.t, payload=d.payload))
         for v in self.ids:
             b = w.bodies[v]
             ready = [s for at, s in b.frames if at <= self.t + 1e-9]
             b.frames = [(at, s) for at, s in b.frames if at > self.t + 1e-9]
             frames = [w.frame(v, s, self.t) for s in ready]
+            senses = []
             if b.changed or frames or self.t >= self._next_sense[v]:
                 self._next_sense[v] = self.t + 1.0 / self.sc.world.sense_hz
-                self.feed(v, SenseEvent(w.sense(v, self.t, frames[0] if frames else None)))
-                for f in frames[1:]:
-                    self.feed(v, SenseEvent(w.sense(v, self.t, f)))
-        for v in self.ids:
-            due = sorted((at, n) for n, at in self.timers[v].items() if at <= self.t + 1e-9)
-            for at, name in due:
-                if self.timers[v].get(name) == at:
-                    del self.timers[v][name]
-                    self.feed(v, TimerEvent(name))
+                senses.append(w.sense(v, self.t, frames[0] if frames else None))
+                senses += [w.sense(v, self.t, f) for f in frames[1:]]
+            self._deliver(v, senses, rxs[v])
 
     def run(self, until: float, stop: Callable[[Harness], bool] | None = None,
             every: float = 1.0) -> float:

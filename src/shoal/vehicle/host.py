@@ -58,10 +58,13 @@ class Host:
     __slots__ = ("vid", "vehicle", "dt", "timers", "started", "tx_seq", "cmds", "received",
                  "drops", "_out", "_now", "last_status", "fired")
 
-    def __init__(self, vid: int, scenario: Scenario, rng):
+    def __init__(self, vid: int, scenario: Scenario, rng, *, vehicle=None,
+                 dt: float | None = None):
+        """``vehicle``: an already built state machine (anything with ``handle``) instead
+        of a fresh :class:`Vehicle`; ``dt``: the world step if not the scenario's."""
         self.vid = int(vid)
-        self.vehicle = Vehicle(vid, scenario, rng)
-        self.dt = scenario.world.dt
+        self.vehicle = vehicle if vehicle is not None else Vehicle(vid, scenario, rng)
+        self.dt = float(dt) if dt is not None else scenario.world.dt
         self.timers: dict[str, float] = {}
         self.started = False
         self.tx_seq = 0
@@ -131,9 +134,22 @@ class Host:
         """The sim time of the last thing it handled."""
         return self._now
 
+    def adopt(self, plan, now: float, loop: str | None = None) -> list:
+        """Power on straight into ``plan`` (``Vehicle.adopt_plan``: benches and controller
+        tests); the published messages."""
+        self._out = []
+        self.started = True
+        self._now = now
+        self._take(self.vehicle.adopt_plan(plan, now, loop), now)
+        out, self._out = self._out, []
+        return out
+
     def _handle(self, event, now: float) -> None:
         self._now = now
-        for a in self.vehicle.handle(event, now):
+        self._take(self.vehicle.handle(event, now), now)
+
+    def _take(self, actions, now: float) -> None:
+        for a in actions:
             if isinstance(a, SendCmd):
                 self.cmds += 1
                 self._out.append(a.cmd)
