@@ -1,9 +1,9 @@
 """Credentials and the router's access-control configuration (docs/zenoh.md).
 
-The router enforces DESIGN.md "Processes and what each may know": vehicle i may publish
+The router enforces docs/design.md "Processes and what each may know": vehicle i may publish
 only ``agent/i/{cmd,tx,status}`` and receive only ``agent/i/{sense,rx}``; only the
 ``launcher`` user (recorder, control) may read ``world/truth``.  zenoh 1.x ACL has no
-templating, so one rule set is generated per vehicle (ZENOH-NOTES.md).
+templating, so one rule set is generated per vehicle (docs/zenoh.md).
 
 Flows are seen from the router: ``ingress`` = a message arriving from the client (its put,
 its subscription), ``egress`` = a message the router sends to the client (a sample for its

@@ -3,7 +3,7 @@
 Router mode from Python (no zenohd binary), multicast and gossip scouting off,
 ``scouting/delay`` 0, optionally user/password authentication with the access control of
 :mod:`shoal.world.acl`.  No logic runs in its session: a slow consumer inside the router's own
-session would stall routing for every client (ZENOH-NOTES.md).
+session would stall routing for every client (docs/zenoh.md).
 
 Prints ``router ready <endpoint>`` (flushed) once listening; serves until SIGTERM/SIGINT,
 then closes and exits 0.  Exit 2: bad arguments or endpoint; exit 3: cannot listen.

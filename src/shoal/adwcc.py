@@ -1,4 +1,4 @@
-"""ADWCC: the asynchronous discrete weighted consensus controller (eqs. 6-8, Alg. 2; DESIGN.md §7).
+"""ADWCC: the asynchronous discrete weighted consensus controller (eqs. 6-8, Alg. 2; docs/design.md §7).
 
 One loop of vehicle ``i`` (Alg. 2 lines 4-10): from the measured relative vectors to the
 neighbours it perceives (``d_ij = p_j - p_i``, compass-aligned frame) and the expected ones
@@ -23,7 +23,7 @@ and move by ``e_i``.  Readings taken here (docs/adwcc.md has the reasoning and f
   printed form peaks at ``x = 1 m`` and vanishes both near the slot and far from it (the
   step stalls beyond ~6 m); the cosine reading keeps the range [0, 0.5] and the role (damp
   neighbours whose error disagrees with the last direction) without a length scale.
-* **alpha (eq. 7)** ``(d_io - 2r) / (2r)`` below ``2r``, else 0 (DESIGN.md's reading of the
+* **alpha (eq. 7)** ``(d_io - 2r) / (2r)`` below ``2r``, else 0 (docs/design.md's reading of the
   garbled print), ``w_io = 1``; the obstacle term ``alpha d_io`` points away from it.
 * **Stop.**  ``"paper"``: ``|e_i| < eps_tr`` (Alg. 2 line 8, on the damped step);
   ``"bounded"``: also the undamped error estimate below ``eps_tr``.
@@ -168,7 +168,7 @@ def beta(e_ij: np.ndarray, e_hat: np.ndarray | None, *, mode: str = "paper") -> 
 
 
 def alpha(d_io: np.ndarray, r: float) -> np.ndarray:
-    """alpha_io of eq. 7 (DESIGN.md reading): ``(d - 2r) / (2r)`` for ``d < 2r``, else 0; in [-1, 0]."""
+    """alpha_io of eq. 7 (docs/design.md reading): ``(d - 2r) / (2r)`` for ``d < 2r``, else 0; in [-1, 0]."""
     if not (np.isfinite(r) and r > 0):
         raise ValueError(f"r (vehicle length) must be positive, got {r}")
     d = np.abs(np.asarray(d_io, dtype=float))

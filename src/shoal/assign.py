@@ -5,7 +5,7 @@ the pattern's slot centroid sits on the centroid of the points, its +y axis on t
 eigenvector), assigns every vehicle a slot and returns each vehicle's straight leg
 ``(d, eta)`` (Alg. 1 line 13), the number of crossing leg pairs, the total and the longest leg.
 
-Methods (DESIGN.md §5):
+Methods (docs/design.md §5):
 
 * ``tolc`` — Alg. 1 lines 9-12 with Remark 2 (:func:`shoal.tolc.tolc_assign`), O(n log n);
 * ``tolc-uncross`` — ``tolc`` then "while two legs cross, swap their goals"

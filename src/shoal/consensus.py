@@ -1,5 +1,5 @@
 """The paper's baseline, "the discrete consensus algorithm" (Section "The pyramid building in
-Blender", Fig. 8B, Table 1; DESIGN.md §8), with the same interface as :func:`shoal.adwcc.update`.
+Blender", Fig. 8B, Table 1; docs/design.md §8), with the same interface as :func:`shoal.adwcc.update`.
 
 The paper does not print it; this is the textbook uniform-weight discrete consensus step
 over ``{i} U N_i`` (every member, the vehicle included, has share ``1 / (k + 1)``):

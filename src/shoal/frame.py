@@ -1,4 +1,4 @@
-"""The common frame ``o_c x_c y_c`` from the shared neighbour tables (DESIGN.md §2).
+"""The common frame ``o_c x_c y_c`` from the shared neighbour tables (docs/design.md §2).
 
 Every vehicle measures, in its own compass-aligned frame, the relative position
 ``z_ij ~ p_j - p_i`` of each neighbour it sees.  With compasses the local frames differ
@@ -151,7 +151,7 @@ def _irls(n: int, anchor: int, src: np.ndarray, dst: np.ndarray, z: np.ndarray,
 
 def solve(tables: Table, robust: bool = False, members: Iterable[VehicleId] | None = None,
           *, f_scale: float | None = None) -> FrameSolution:
-    """Positions of every vehicle in the common frame (DESIGN.md §2, Wang et al. 2019 reading).
+    """Positions of every vehicle in the common frame (docs/design.md §2, Wang et al. 2019 reading).
 
     ``tables[i]`` lists ``(j, x_ij, y_ij)``: ``p_j - p_i`` as ``i`` measured it.  An id that
     only appears in others' tables still gets a position.  Without ``members`` every id

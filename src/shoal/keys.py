@@ -1,4 +1,4 @@
-"""Zenoh key expressions (DESIGN.md "Zenoh keys"); prefix ``shoal/<run>/``.
+"""Zenoh key expressions (docs/design.md "Zenoh keys"); prefix ``shoal/<run>/``.
 
 Both the world and the agents build keys only through these functions.
 """

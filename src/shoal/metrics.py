@@ -1,4 +1,4 @@
-"""Run metrics (DESIGN.md §9; paper Fig. 7 and Table 1).
+"""Run metrics (docs/design.md §9; paper Fig. 7 and Table 1).
 
 * :func:`formation_errors` — for every child and the vehicle holding its parent slot, the
   achieved distance ``d_re`` and angle ``phi_re`` and the paper's ratios
@@ -14,7 +14,7 @@
   default) or the formation's own best-fit axis (``axis="fitted"``); docs/metrics.md says
   why the plan axis is the paper's.
 * :func:`distances_travelled` — polyline lengths.
-* :func:`t_lower_bound`, :func:`scan_time` — the floor no run can beat (DESIGN.md §9).
+* :func:`t_lower_bound`, :func:`scan_time` — the floor no run can beat (docs/design.md §9).
 """
 
 from __future__ import annotations
@@ -71,7 +71,7 @@ def ideal_vectors(parent_ord: Sequence[int | None], d_e: float, phi_e_deg: float
     """Ideal ``p_parent - p_child`` per ord in the pattern frame (+y forward, +x right);
     NaN for the leader.  A parent's first child (lowest ord) has it at its right-front
     ``(+d sin phi, d cos phi)``; a second child is the right end of its layer and has it at
-    its left-front ``(-d sin phi, d cos phi)`` (DESIGN.md §4)."""
+    its left-front ``(-d sin phi, d cos phi)`` (docs/design.md §4)."""
     s, c = d_e * math.sin(math.radians(phi_e_deg)), d_e * math.cos(math.radians(phi_e_deg))
     out = np.full((len(parent_ord), 2), np.nan)
     seen: dict[int, int] = {}
@@ -186,7 +186,7 @@ def _pos(**kw: float) -> None:
 def t_lower_bound(*, scan_s: float, table_bytes: int, bitrate_bps: float, longest_leg_m: float,
                   v_max: float) -> float:
     """``t_lb`` = one 360-degree scan + one neighbour table's airtime + longest leg at full
-    speed (DESIGN.md §9: the bottleneck-optimal longest leg, so no assignment does better)."""
+    speed (docs/design.md §9: the bottleneck-optimal longest leg, so no assignment does better)."""
     _nonneg(scan_s=scan_s, table_bytes=table_bytes, longest_leg_m=longest_leg_m)
     _pos(bitrate_bps=bitrate_bps, v_max=v_max)
     return scan_s + 8.0 * table_bytes / bitrate_bps + longest_leg_m / v_max

@@ -1,6 +1,6 @@
 """Formation patterns: where the slots are and who follows whom.
 
-The pyramid of the paper (Fig. 1, after Wang et al. 2019), as DESIGN.md §4 reads it: layer 1
+The pyramid of the paper (Fig. 1, after Wang et al. 2019), as docs/design.md §4 reads it: layer 1
 is the leader at the apex, layer ``l`` holds ``l`` slots; a child sits ``d_e`` from its parent
 at ``phi_e`` off the parent's backward axis.  Every child but the right end of its layer has
 its parent at its right-front; the right end uses its left-front parent.  Layer ``l``
@@ -57,7 +57,7 @@ class Pattern(Protocol):
 
 
 def layer_cells(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(layer, position) of every ord of an ``n``-slot pyramid, vectorised (DESIGN.md §4)."""
+    """(layer, position) of every ord of an ``n``-slot pyramid, vectorised (docs/design.md §4)."""
     if n < 1:
         raise ValueError(f"a pattern needs at least one slot, got n={n}")
     ords = np.arange(n)

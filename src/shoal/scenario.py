@@ -1,4 +1,4 @@
-"""Scenario schema (DESIGN.md "Scenario files"): strict, validated, with defaults.
+"""Scenario schema (docs/design.md "Scenario files"): strict, validated, with defaults.
 
 A scenario is TOML text turned into immutable structs.  Unknown keys, wrong types and
 impossible values raise :class:`ScenarioError` whose message names the key, e.g.

@@ -6,7 +6,7 @@ initial positions ``p_c`` and its +y axis (toward the apex) is the principal eig
 module's rule depends only on the positions (and on ids as the very last tie-break), never on
 the coordinate frame or the listing order — see :func:`pattern_pose` and docs/assignment.md.
 
-Assignment (Alg. 1 lines 9-12, Remark 2, Lemma 2), as DESIGN.md §5 reads it: split both sets
+Assignment (Alg. 1 lines 9-12, Remark 2, Lemma 2), as docs/design.md §5 reads it: split both sets
 at the pyramid's y axis into a left and a right half of equal sizes with ``|N_L - N_R| <= 1``,
 sort each half top-to-bottom then left-to-right, cut it into consecutive subgroups of two
 (the last may hold one), pair subgroup ``k`` of the initial positions with subgroup ``k`` of

@@ -1,6 +1,6 @@
-"""The uncrossing pass after TOLC (``tolc-uncross``, DESIGN.md §5).
+"""The uncrossing pass after TOLC (``tolc-uncross``, docs/design.md §5).
 
-The paper (Lemma 2, Alg. 1 line 13) claims TOLC's legs never cross; under DESIGN.md's reading
+The paper (Lemma 2, Alg. 1 line 13) claims TOLC's legs never cross; under docs/design.md's reading
 they do (about 1 pair per 10-vehicle run, 13 per 55, hundreds of thousands at 10 000).  Any
 crossing pair can be swapped to a pair that is strictly better in (summed length, then summed
 squared length) — see :mod:`shoal.geometry` for the crossing definition and why — so

@@ -1,5 +1,5 @@
 """Moving to the slot: transit (Strategy 1 (1)), the ADWCC loop (Alg. 2, Strategy 1 (2)),
-the consensus baseline loop (DESIGN.md §8); escapes and detours are in :mod:`.detour`.
+the consensus baseline loop (docs/design.md §8); escapes and detours are in :mod:`.detour`.
 
 All are generator procedures (see :mod:`.primitives`) driven by the machine.
 
