@@ -12,7 +12,7 @@ the total over ``hungarian``'s (the minimum), ``long/bn`` the longest leg over
 ``bottleneck``'s (the minimum longest leg); both are blank where the exact methods are not
 run (N above ``--exact-max``).  Three more tables: how the exact methods scale (where they
 stop being feasible), and plain ``tolc``'s crossing pairs on the shipped 10- and 55-vehicle
-random spawns (DESIGN.md §5 measured about 1 and 13 before any code existed).
+random spawns (docs/design.md §5 measured about 1 and 13 before any code existed).
 """
 
 from __future__ import annotations

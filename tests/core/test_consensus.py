@@ -1,4 +1,4 @@
-"""shoal.consensus: the uniform-weight discrete consensus baseline (DESIGN.md §8)."""
+"""shoal.consensus: the uniform-weight discrete consensus baseline (docs/design.md §8)."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""shoal.frame: least-squares common frame (DESIGN.md §2) — properties on random graphs."""
+"""shoal.frame: least-squares common frame (docs/design.md §2) — properties on random graphs."""
 
 import math
 

@@ -1,4 +1,4 @@
-"""shoal.metrics: Table-1 formation errors, distances, t_lb (DESIGN.md §9)."""
+"""shoal.metrics: Table-1 formation errors, distances, t_lb (docs/design.md §9)."""
 
 import math
 

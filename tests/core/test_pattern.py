@@ -1,4 +1,4 @@
-"""Pyramid pattern (DESIGN.md §4): geometry of every parent/child link, ords, partial layers."""
+"""Pyramid pattern (docs/design.md §4): geometry of every parent/child link, ords, partial layers."""
 
 import math
 

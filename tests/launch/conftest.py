@@ -15,7 +15,7 @@ SHOAL = (sys.executable, "-m", "shoal.launch.cli")
 
 
 def pyramid_xy(n: int, d_e: float, phi_e_deg: float) -> tuple[np.ndarray, list]:
-    """Independent pyramid (DESIGN.md §4) for the synthetic run: slots and parent ords."""
+    """Independent pyramid (docs/design.md §4) for the synthetic run: slots and parent ords."""
     phi = math.radians(phi_e_deg)
     xy, parent = [], []
     layer = 1
