@@ -27,7 +27,7 @@ import threading
 import time
 
 import msgspec
-from shoal.launch.signals import StopFlag, main_thread_only, stop_on_signals
+from shoal.proc.signals import StopFlag, main_thread_only, stop_on_signals
 
 from shoal import keys, wire, zconf
 from shoal import scenario as sc

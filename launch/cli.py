@@ -10,7 +10,7 @@ import argparse
 import importlib
 import sys
 
-from shoal.launch import signals
+from shoal.proc import signals
 
 SUBCOMMANDS = {
     "plan": ("shoal.launch.plan", "assign slots from initial positions (no swarm needed)"),

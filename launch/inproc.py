@@ -45,7 +45,7 @@ from shoal import scenario as sc
 from shoal.rng import stream
 from shoal.vehicle.host import Host, step_of
 
-from .signals import Interrupt
+from shoal.proc.signals import Interrupt
 
 EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 #: process faults this runner applies itself (the world applies the channel/camera kinds)

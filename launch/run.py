@@ -32,7 +32,7 @@ from shoal import scenario as sc
 
 from . import credentials, faults, scenarios
 from .progress import Progress, format_line
-from .signals import Interrupt
+from shoal.proc.signals import Interrupt
 from .state import RunState
 from .supervisor import ProcSpec, Supervisor, SupervisorError, child_env, describe_exit
 

@@ -1,8 +1,8 @@
 """Scenario files for ``shoal run``: resolve a name or a path, read, override, validate, write.
 
 A SCENARIO argument is either a path to a TOML (or the launcher's resolved JSON) file, or
-the name of a shipped scenario, ``launch/scenarios/<name>.toml`` (installed as package
-data).  ``--set section.key=value``, ``--seed S`` and ``--rtf X`` are applied as overrides
+the name of a shipped scenario, ``scenarios/<name>.toml`` (the data package
+``shoal.scenarios``).  ``--set section.key=value``, ``--seed S`` and ``--rtf X`` are applied as overrides
 *before* strict validation (``shoal.scenario``), so they are checked like the file itself.
 The fully resolved scenario (every default filled in) is written as ``DIR/scenario.json``
 and handed to every process, so all of them read exactly the same values.

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import msgspec
-from shoal.launch.signals import main_thread_only, stop_on_signals
+from shoal.proc.signals import main_thread_only, stop_on_signals
 from shoal.world.loop import Limits, Loop, Pacer  # noqa: F401 (the loop's, re-exported)
 
 from shoal import keys, wire, zconf

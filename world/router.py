@@ -19,7 +19,7 @@ import subprocess
 import sys
 import time
 
-from shoal.launch.signals import main_thread_only, stop_on_signals
+from shoal.proc.signals import main_thread_only, stop_on_signals
 from shoal.world import acl
 
 from shoal import zconf

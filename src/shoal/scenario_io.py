@@ -1,8 +1,8 @@
 """Reading scenario files: a TOML path, the launcher's resolved JSON, or a shipped name.
 
 Shared by the launcher, the world and the agents (which may not import each other).
-Shipped scenarios are package data of ``shoal.launch`` (``launch/scenarios/<name>.toml``);
-only the data is looked up here, no launcher code is imported.  Every problem raises
+Shipped scenarios are package data of the data package ``shoal.scenarios``
+(``scenarios/<name>.toml`` at the repository's root); only the data is read here, no code.  Every problem raises
 :class:`shoal.scenario.ScenarioError`.
 """
 
@@ -16,7 +16,7 @@ from . import scenario as sc
 
 
 def _shipped_folder():
-    return resources.files("shoal.launch") / "scenarios"
+    return resources.files("shoal.scenarios")
 
 
 def shipped_names() -> list[str]:

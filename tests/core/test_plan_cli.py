@@ -14,7 +14,7 @@ from shoal.launch.cli import main as cli_main
 from shoal.assign import METHODS, plan
 from shoal.pattern import make_pattern
 
-EXAMPLES = Path(__file__).resolve().parents[2] / "launch" / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "scenarios" / "examples"
 
 
 def run(capsys, *argv):

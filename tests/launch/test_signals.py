@@ -8,11 +8,11 @@ import sys
 import time
 
 import pytest
-from shoal.launch.signals import Interrupt, StopFlag
+from shoal.proc.signals import Interrupt, StopFlag
 
 CHILD = """
 import signal, sys
-from shoal.launch.signals import {cls}
+from shoal.proc.signals import {cls}
 poke, term = {cls}(), {cls}()
 signal.signal(signal.SIGUSR2, lambda *_: poke.set())
 signal.signal(signal.SIGTERM, lambda *_: term.set())
@@ -58,7 +58,8 @@ def test_stop_flag_and_interrupt_semantics():
 
 LATE = """
 import signal, sys, time
-from shoal.launch import cli, signals
+from shoal.launch import cli
+from shoal.proc import signals
 class Slow:  # module teardown that takes a while, as zenoh's does
     def __del__(self):
         print("teardown", flush=True)
@@ -96,7 +97,7 @@ def test_zenohs_threads_block_sigterm_so_the_main_thread_gets_it():
     SIGINT (read from /proc: the property, not a race), and the main thread's is back."""
     code = r"""
 import os, re, signal, threading
-from shoal.launch.signals import main_thread_only
+from shoal.proc.signals import main_thread_only
 with main_thread_only():
     import zenoh
     c = zenoh.Config()
@@ -123,7 +124,7 @@ def test_a_sigterm_that_a_zenoh_thread_took_still_sets_the_stop_flag():
     thread other than the main one (pthread_kill) is seen by StopFlag.is_set at once."""
     code = r"""
 import signal, threading, time
-from shoal.launch.signals import stop_on_signals
+from shoal.proc.signals import stop_on_signals
 flag = stop_on_signals()
 done = threading.Event()
 t = threading.Thread(target=done.wait)

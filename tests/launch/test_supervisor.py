@@ -64,7 +64,7 @@ def hung_at_shutdown():
     named function (the stack dump must name it)."""
     import signal
 
-    from shoal.launch import signals
+    from shoal.proc import signals
 
     signals.stacks_on_usr1()
     signal.signal(signal.SIGTERM, signal.SIG_IGN)

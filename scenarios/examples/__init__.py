@@ -1,0 +1,1 @@
+"""Example inputs for ``shoal plan`` (``positions-10.json`` / ``.csv``): package data only."""
