@@ -27,16 +27,15 @@ import threading
 import time
 
 import msgspec
-from shoal.proc.signals import StopFlag, main_thread_only, stop_on_signals
 
-from shoal import keys, wire, zconf
+from shoal import exitcodes, keys, wire, zconf
 from shoal import scenario as sc
+from shoal.proc.signals import StopFlag, main_thread_only, stop_on_signals
 from shoal.rng import stream
 from shoal.scenario_io import load as load_scenario
 from shoal.vehicle.host import Host
 from shoal.vehicle.machine import Vehicle
 
-EXIT_USAGE, EXIT_CONNECT = 2, 3
 FIFO_CAPACITY = 10_000
 IDLE_S = 0.002
 CLOSE_TIMEOUT_S = 4.0
@@ -101,7 +100,7 @@ class Agent:
         try:
             item = self.queue.get(timeout=timeout) if timeout > 0 else self.queue.get_nowait()
         except queue.Empty:
-            return 0
+            return exitcodes.OK
         while item is not None:
             n += 1
             self.take(*item)
@@ -189,14 +188,14 @@ def main(args: argparse.Namespace) -> int:
         Vehicle(args.id, scenario, stream(scenario.seed, "vehicle", args.id))  # validates
     except (sc.ScenarioError, ValueError) as e:
         print(f"shoal agent: {e}", file=sys.stderr)
-        return EXIT_USAGE
+        return exitcodes.INPUT
     stop = stop_on_signals()
     with main_thread_only():  # zenoh's threads must not take our SIGTERM
         import zenoh
 
         session = zconf.open_session(zenoh, args, f"shoal agent {args.id}")
     if session is None:
-        return EXIT_CONNECT
+        return exitcodes.NO_BUS
     agent = None
     try:
         with main_thread_only():
@@ -208,7 +207,7 @@ def main(args: argparse.Namespace) -> int:
             agent.last_status()
     finally:
         close_bounded(session, args.id)
-    return 0
+    return exitcodes.OK
 
 
 def _give_up(vid: int, timeout_s: float) -> None:

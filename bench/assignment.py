@@ -122,8 +122,7 @@ def exact_table(sizes, pattern, d_e):
 
 
 def spawn_table(seeds: int):
-    from shoal.launch.scenarios import load
-
+    from shoal.launch.inputs.scenarios import load
     from shoal.spawn import initial_poses
 
     print(f"\n{'scenario':<14} {'seeds':>5} {'tolc crossing pairs: mean':>26} {'median':>7} "

@@ -39,12 +39,12 @@ from types import SimpleNamespace
 import cv2
 import msgspec
 import numpy as np
-from shoal.launch.scenarios import load as load_scenario
+
+from shoal import scenario, wire
+from shoal.launch.inputs.scenarios import load as load_scenario
 from shoal.world.camera import detection_probability
 from shoal.world.camera_rendered import Scene
 from shoal.world.sim import World
-
-from shoal import scenario, wire
 
 SIZES = ((320, 240), (640, 480))
 

@@ -11,11 +11,11 @@ import argparse
 import time
 
 import numpy as np
-from shoal.world.channel import AcousticChannel
 
 from shoal.ids import BROADCAST, VehicleId, vehicle_ids
 from shoal.rng import stream
 from shoal.scenario import Channel
+from shoal.world.channel import AcousticChannel
 
 
 def run(n: int, mode: str, sim_s: float, dt: float = 0.05, side: float = 200.0) -> dict:

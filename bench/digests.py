@@ -6,7 +6,7 @@
 
 Each run is ``shoal run NAME --inproc --seed S`` in its own process; the digest
 is the SHA-256 of its ``summary.json`` without the wall-clock keys
-(:func:`shoal.launch.summary.without_wall_clock`, the output folder's name replaced), so two digests are equal exactly when the
+(:func:`shoal.launch.analysis.summary.without_wall_clock`, the output folder's name replaced), so two digests are equal exactly when the
 runs are bit for bit the same.  ``--jobs`` runs that many at once (default 2: two cores).
 """
 
@@ -21,7 +21,7 @@ import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from shoal.launch import summary as sm
+from shoal.launch.analysis import summary as sm
 
 CASES = [("paper-blender-6", 1), ("paper-blender-6", 2), ("paper-matlab-10", 1),
          ("paper-matlab-10", 3), ("open-water-10", 1), ("reef-10", 1), ("swarm-21", 1)]
@@ -54,11 +54,11 @@ def main(argv=None) -> int:
     cases = [(n.split(":")[0], int(n.split(":")[1])) for n in a.names] or CASES
     with ThreadPoolExecutor(a.jobs) as pool:
         out = list(pool.map(lambda c: digest(c[0], c[1], a.sets), cases))
-    got = {f"{n}:{s}": d for (n, s), (d, _) in zip(cases, out)}
+    got = {f"{n}:{s}": d for (n, s), (d, _) in zip(cases, out, strict=True)}
     want = json.loads(a.check.read_text()) if a.check else {}
     bad = 0
     print(f"{'case':<22} {'digest':<18} {'t_cvg':>7}  check")
-    for (key, d), (_, s) in zip(got.items(), out):
+    for (key, d), (_, s) in zip(got.items(), out, strict=True):
         mark = "" if not want else ("same" if want.get(key) == d else "CHANGED")
         bad += mark == "CHANGED"
         t = s.get("t_cvg_s")

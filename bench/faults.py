@@ -9,7 +9,7 @@ Scenario: the tests' five-vehicle open-water swarm (tests/faults/conftest.py: he
 3 s, lost after 12 s, tolc-uncross).  Each seed moves the fault: victim ``seed % 5 + 1``,
 start time 12 + (7 seed mod 30) s (scan, share, transit or after arrival).
 
-* in-process runs (``shoal.launch.faults.run_inproc``: the real World and Vehicles, virtual
+* in-process runs (``shoal.launch.experiments.faults.run_inproc``: the real World and Vehicles, virtual
   clock) for every kind, ``--seeds`` each;
 * real multi-process runs (``shoal run --fault``) of the process kinds (kill, restart,
   pause), ``--proc-seeds`` each, one after the other (the machine has two cores);
@@ -35,9 +35,9 @@ import tempfile
 import time
 from pathlib import Path
 
-from shoal.launch import faults, scenarios
-
 from shoal import scenario as sc
+from shoal.launch.experiments import faults as fault_runs
+from shoal.launch.inputs import faults, scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "faults"))
@@ -110,7 +110,7 @@ def from_disk(kind: str, mode: str, seed: int, tmp: Path) -> dict | None:
 
 
 def run_inproc(kind: str, seed: int, tmp: Path) -> dict:
-    r = faults.run_inproc(scenario(seed, spec(kind, seed)), tmp / f"{kind}-{seed}")
+    r = fault_runs.run_inproc(scenario(seed, spec(kind, seed)), tmp / f"{kind}-{seed}")
     return row(r, r["crash"] is not None)
 
 

@@ -20,11 +20,12 @@ import time
 from pathlib import Path
 
 import numpy as np
-from shoal.launch import faults, scenarios
 
 import shoal.vehicle.detour as detour
 import shoal.vehicle.motion as motion
 from shoal import scenario as sc
+from shoal.launch.experiments import faults as fault_runs
+from shoal.launch.inputs import scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "faults"))
@@ -48,7 +49,7 @@ def row(name: str, mode: str, seeds: range, tmp: Path) -> str:
     motion.frame_points = detour.frame_points = WATCH if mode == "watch" else no_watch
     t0, rs = time.monotonic(), []
     for seed in seeds:
-        r = faults.run_inproc(make(name, seed), Path(tempfile.mkdtemp(dir=tmp)))
+        r = fault_runs.run_inproc(make(name, seed), Path(tempfile.mkdtemp(dir=tmp)))
         rs.append(r)
     ok = [r for r in rs if r["converged"]]
     t = [r["t_cvg_s"] for r in ok if r["t_cvg_s"] is not None]

@@ -3,7 +3,7 @@
     python bench/inproc_phases.py N [--sim S] [--wall W] [--every E] [--density D]
 
 paper-matlab-10 rescaled to N vehicles (at D times its density, as bench/scale.py), run
-with :class:`~shoal.launch.inproc.InprocRun` (no recording) until S sim s or W wall s; every
+with :class:`~shoal.launch.inproc.runner.InprocRun` (no recording) until S sim s or W wall s; every
 E sim s one line: sim t, wall s since the start, the phase counts, swarm-wide counters
 (heartbeats and table fragments sent, repairs queued, plans made) and the tables held per
 vehicle (min / median / max of N).
@@ -16,9 +16,10 @@ import sys
 import time
 from collections import Counter
 
-from shoal.launch import inproc, scaling, scenarios
-
 from shoal import scenario as sc
+from shoal.launch.experiments import scaling
+from shoal.launch.inproc import runner as inproc
+from shoal.launch.inputs import scenarios
 
 COUNTERS = ("tx_hb", "tx_tab", "retransmits", "repairs_sent", "plans", "rx_hb", "rx_tab")
 

@@ -16,9 +16,9 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-from shoal.launch import scenarios
 
 from shoal import assign, obstacles, pattern, spawn
+from shoal.launch.inputs import scenarios
 from shoal.vehicle.motion import CORRIDOR_MARGIN_M
 
 #: a slot closer than this to a rock surface counts as blocked (hull half-diagonal + margin)

@@ -22,7 +22,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from shoal.launch.summary import without_wall_clock
+from shoal.launch.analysis.summary import without_wall_clock
 
 SCENARIOS = ("paper-blender-6", "paper-matlab-10", "reef-10", "swarm-21", "swarm-55")
 MODES = ("inproc", "rtf20", "max", "max+hog")

@@ -28,7 +28,8 @@ from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from shoal.launch import results
+
+from shoal.launch.analysis import results
 
 PAPER = {"hybrid": (0.2514, 0.3998, "2-10 min"), "consensus": (0.4004, 0.4696, "12-20 min")}
 
@@ -50,11 +51,10 @@ def children(s: dict) -> list[dict]:
     per = s["metrics"]["per_child"]
     if not per or "rel_phi_signed" in per[0]:
         return per
-    from shoal.launch import summary as sm
-
     from shoal import metrics
     from shoal import scenario as sc
     from shoal.ids import VehicleId
+    from shoal.launch.analysis import summary as sm
 
     vs = [v for v in s["vehicles"] if v.get("ord") is not None and v.get("final")]
     fe = metrics.formation_errors(

@@ -19,7 +19,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from shoal.launch import scenarios
+from shoal.launch.inputs import scenarios
 
 
 def one(name: str, controller: str, seed: int | None, rtf: float | None, out: Path,

@@ -6,7 +6,7 @@
 
 **Multi-process** (``shoal run``, real router + world + one process per vehicle): for each
 N a scenario (6 paper-blender-6, 10 paper-matlab-10, 21 swarm-21, 55 swarm-55, other N
-swarm-55 rescaled with :func:`shoal.launch.scaling.scaled`) at its target real-time factor
+swarm-55 rescaled with :func:`shoal.launch.experiments.scaling.scaled`) at its target real-time factor
 (``--rtf`` overrides; targets 50x up to 10 vehicles, 5x for 55, in between 20x / 10x) and
 ``--max-sim`` s of sim time.  Columns: achieved rtf (sim s / wall s between start and
 stop) twice: as the world achieved it (world.json: its own sim seconds over its own wall
@@ -18,7 +18,7 @@ among the processes that map them: the memory one more vehicle really costs), ho
 vehicle processes mapped scipy (/proc/<pid>/maps: none should), the world's peak RSS, total CPU s (launcher + children, summary.json cpu_s) and
 CPU per sim second, reaction lag p95, converged / t_cvg.
 
-**In-process** (``shoal run --inproc``'s :class:`~shoal.launch.inproc.InprocRun`, no
+**In-process** (``shoal run --inproc``'s :class:`~shoal.launch.inproc.runner.InprocRun`, no
 recording), each N in a child process limited to ``--mem-gb`` of address space and
 ``--inproc-wall`` s: sim seconds reached, wall s, rtf, peak RSS, events handled by the
 vehicles (deliveries + timers), the phase counts reached, and with ``--profile`` (the
@@ -75,9 +75,9 @@ def pss_mb(pid: int) -> float | None:
 def scenario_for(n: int, tmp: Path) -> str:
     if n in SHIPPED:
         return SHIPPED[n]
-    from shoal.launch import scaling, scenarios
-
     from shoal import scenario as sc
+    from shoal.launch.experiments import scaling
+    from shoal.launch.inputs import scenarios
 
     base, _ = scenarios.load("swarm-55")
     path = tmp / f"scaled-{n}.json"
@@ -148,7 +148,9 @@ mem_gb, n, sim, wall_cap = float(sys.argv[1]), int(sys.argv[2]), float(sys.argv[
 density, stub, profile = float(sys.argv[5]), sys.argv[6] == "stub", sys.argv[7] == "profile"
 resource.setrlimit(resource.RLIMIT_AS, (int(mem_gb * 2**30),) * 2)
 from shoal import scenario as sc
-from shoal.launch import inproc, scaling, scenarios
+from shoal.launch.inproc import runner as inproc
+from shoal.launch.experiments import scaling
+from shoal.launch.inputs import scenarios
 base, _ = scenarios.load("paper-matlab-10")
 d = sc.to_dict(scaling.scaled(base, n, density)); d["run"]["max_sim_s"] = sim
 t0 = time.perf_counter()

@@ -92,8 +92,8 @@ def one(name: str, rtf: float, sim: float, out: Path, view: bool, inproc: bool) 
 
 def hub_cost(run_dir: Path, rtf: float) -> str:
     """CPU the hub spends on one recorded run, replayed as fast as it goes."""
-    from shoal.launch import recorder
-    from shoal.launch.scenarios import read_resolved
+    from shoal.launch.analysis import recorder
+    from shoal.launch.inputs.scenarios import read_resolved
     from shoal.launch.view.hub import Hub
 
     s = read_resolved(run_dir / "scenario.json")

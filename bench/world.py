@@ -25,9 +25,9 @@ import pstats
 import time
 
 import numpy as np
-from shoal.world.sim import World
 
 from shoal import scenario, wire
+from shoal.world.sim import World
 
 TARGETS = {10: 200.0, 200: 20.0}
 

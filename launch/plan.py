@@ -29,11 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
+from shoal import exitcodes
 from shoal.assign import METHODS, Plan, plan
 from shoal.geometry import count_crossings
 from shoal.pattern import make_pattern
 
-EXIT_BAD_INPUT = 2
 #: crossings counted at most (10^5 vehicles' TOLC legs cross ~6.6 x 10^7 times: counting
 #: them all takes minutes, the plan itself 0.2 s)
 CROSSINGS_LIMIT = 10_000
@@ -198,10 +198,10 @@ def main(args: argparse.Namespace) -> int:
         result = plan(ids, points, pattern, args.assign, crossings=False)
     except ValueError as e:          # PositionsError and the core's named errors
         print(f"shoal plan: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return exitcodes.INPUT
     json.dump(plan_json(result, points, args.pattern, args.d_e, args.phi_e,
                         args.crossings_limit),
               sys.stdout,
               indent=args.indent)
     sys.stdout.write("\n")
-    return 0
+    return exitcodes.OK

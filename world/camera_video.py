@@ -26,10 +26,10 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from shoal.world.camera import HULL_HEIGHT_M
-from shoal.world.camera_rendered import RenderedCameras, Scene
 
 from shoal.rng import stream
+from shoal.world.camera import HULL_HEIGHT_M
+from shoal.world.camera_rendered import RenderedCameras, Scene
 
 _LUT = np.stack([np.arange(256) * 0.95 + 12, np.arange(256) * 0.85 + 8,
                  np.arange(256) * 0.55], axis=-1).clip(0, 255).astype(np.uint8)[None]

@@ -14,10 +14,10 @@ import time
 from collections import defaultdict
 
 import msgspec
-from shoal.world import barrier
 
 from shoal import formation, keys, wire
 from shoal import scenario as sc
+from shoal.world import barrier
 
 #: world messages the recorder may be behind before the world waits for it
 RECORD_WINDOW = 50_000

@@ -8,7 +8,7 @@ keep under the ``run.rtf`` cap.  No callback does work: ``cmd``, ``tx`` and ``ac
 zenoh's callbacks into one queue the loop blocks on; ``ctl`` and liveliness are
 ``FifoChannel`` s drained with ``try_recv()``.
 
-Lifecycle: connect (exit 3 if the router cannot be reached), declare, print ``world ready``
+Lifecycle: connect (exit 4, ``exitcodes.NO_BUS``, if the router cannot be reached), declare, print ``world ready``
 (flushed), wait for ``Ctl(cmd="start")`` (or ``--autostart``), run until ``Ctl stop``,
 SIGTERM/SIGINT, ``run.max_sim_s`` or the formation complete (unless ``--no-auto-stop``); write ``DIR/world.json`` when ``--out`` is given; exit 0.
 Exit 2: bad arguments or scenario.
@@ -26,14 +26,13 @@ from pathlib import Path
 from typing import Any
 
 import msgspec
+
+from shoal import exitcodes, keys, wire, zconf
+from shoal import scenario as sc
 from shoal.proc.signals import main_thread_only, stop_on_signals
+from shoal.scenario_io import load as load_scenario
 from shoal.world.loop import Limits, Loop, Pacer  # noqa: F401 (the loop's, re-exported)
 
-from shoal import keys, wire, zconf
-from shoal import scenario as sc
-from shoal.scenario_io import load as load_scenario
-
-EXIT_USAGE, EXIT_CONNECT = 2, 3
 FIFO_CAPACITY = 10_000
 #: most inbound samples handled per step, so a flood cannot stop the clock
 MAX_INBOUND_PER_STEP = 20_000
@@ -188,14 +187,14 @@ def main(args: argparse.Namespace) -> int:
         videos = camera_videos(world, args)
     except (sc.ScenarioError, ValueError, ImportError) as e:
         print(f"shoal world: {e}", file=sys.stderr)
-        return EXIT_USAGE
+        return exitcodes.INPUT
     stop = stop_on_signals()
     with main_thread_only():  # zenoh's threads must not take our SIGTERM
         import zenoh
 
         session = zconf.open_session(zenoh, args, "shoal world")
     if session is None:
-        return EXIT_CONNECT
+        return exitcodes.NO_BUS
     with session:
         with main_thread_only():
             bus = Bus(zenoh, session, args.run)
@@ -209,4 +208,4 @@ def main(args: argparse.Namespace) -> int:
         report["camera_video"] = [v.close() for v in videos]
     if args.out:
         write_report(args.out, report)
-    return 0
+    return exitcodes.OK

@@ -6,7 +6,7 @@ Router mode from Python (no zenohd binary), multicast and gossip scouting off,
 session would stall routing for every client (ZENOH-NOTES.md).
 
 Prints ``router ready <endpoint>`` (flushed) once listening; serves until SIGTERM/SIGINT,
-then closes and exits 0.  Exit 2: bad arguments or endpoint; exit 3: cannot listen.
+then closes and exits 0.  Exit 2: bad arguments or endpoint; exit 4 (``exitcodes.NO_BUS``): cannot listen.
 """
 
 from __future__ import annotations
@@ -19,12 +19,10 @@ import subprocess
 import sys
 import time
 
+from shoal import exitcodes, zconf
 from shoal.proc.signals import main_thread_only, stop_on_signals
 from shoal.world import acl
 
-from shoal import zconf
-
-EXIT_USAGE, EXIT_LISTEN = 2, 3
 TLS_ENDPOINT = "tls/127.0.0.1:7447"
 
 
@@ -84,10 +82,10 @@ def main(args: argparse.Namespace) -> int:
     for problem in [_check_endpoint(ep) for ep in args.listen] + [_check_tls(args)]:
         if problem:
             print(f"shoal router: {problem}", file=sys.stderr)
-            return EXIT_USAGE
+            return exitcodes.INPUT
     if args.auth_dir is not None and (not args.run or args.count is None or args.count < 1):
         print("shoal router: --auth-dir needs --run RUN and --count N (N >= 1)", file=sys.stderr)
-        return EXIT_USAGE
+        return exitcodes.INPUT
     if args.auth_dir is None:
         print("shoal router: no --auth-dir: running WITHOUT access control", file=sys.stderr)
     stop = stop_on_signals()
@@ -97,20 +95,20 @@ def main(args: argparse.Namespace) -> int:
         conf = build_config(zenoh.Config, args)
     except (ValueError, OSError, zenoh.ZError) as e:
         print(f"shoal router: bad configuration: {e}", file=sys.stderr)
-        return EXIT_USAGE
+        return exitcodes.INPUT
     try:
         with main_thread_only():  # zenoh's threads must not take our SIGTERM
             session = zenoh.open(conf)
     except zenoh.ZError as e:
         print(f"shoal router: cannot listen on {', '.join(args.listen)}: {e}", file=sys.stderr)
-        return EXIT_LISTEN
+        return exitcodes.NO_BUS
     try:
         print(f"router ready {' '.join(args.listen)}", flush=True)
         while not stop.wait(0.5):
             pass
     finally:
         session.close()
-    return 0
+    return exitcodes.OK
 
 
 def spawn(listen: str, *, run: str | None = None, count: int | None = None,

@@ -25,8 +25,7 @@ import math
 
 from shoal import scenario as sc
 from shoal import wire
-
-from .hub import PHASE_RGB, ROCK_RGB, UNKNOWN_RGB
+from shoal.launch.view.hub import PHASE_RGB, ROCK_RGB, UNKNOWN_RGB
 
 TOPICS = {"tf": "/foxglove/tf", "hulls": "/foxglove/hulls", "rocks": "/foxglove/rocks",
           "plan": "/foxglove/plan", "log": "/foxglove/log"}
@@ -70,7 +69,7 @@ class Scene:
         self._plan = None
         self._state = None
         if s is not None:
-            from ..state import RunState
+            from shoal.launch.analysis.state import RunState
 
             self._state = RunState("foxglove", s.swarm.count)
 
@@ -174,7 +173,7 @@ class Scene:
 
     def _plan_update(self, t: float):
         """The agreed pattern as a SceneUpdate (None if unchanged or not planned yet)."""
-        from ..summary import parent_ords, plan_in_world
+        from shoal.launch.analysis.summary import parent_ords, plan_in_world
 
         st, fm = self._state, self.fm
         if st is None or not st.initial:

@@ -14,9 +14,8 @@ from __future__ import annotations
 import socket
 
 from shoal import wire
-
-from .foxglove import Scene
-from .server import HOST, PortInUse
+from shoal.launch.view.foxglove import Scene
+from shoal.launch.view.server import HOST, PortInUse
 
 _SCENE_TYPES = (wire.Truth, wire.Status, wire.Event)
 

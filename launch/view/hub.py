@@ -28,8 +28,7 @@ from collections import deque
 
 from shoal import scenario as sc
 from shoal import wire
-
-from ..state import RunState
+from shoal.launch.analysis.state import RunState
 
 #: RGB per phase: the colours of replay.mp4 (launch/video.py), shared with the page
 PHASE_RGB = {"scan": (0, 120, 200), "share": (200, 0, 200), "plan": (255, 160, 0),
@@ -186,7 +185,7 @@ class Hub:
 
     def _plan(self) -> dict | None:
         """The agreed pattern in the world frame, when it differs from the last one sent."""
-        from ..summary import parent_ords, plan_in_world
+        from shoal.launch.analysis.summary import parent_ords, plan_in_world
 
         st = self.state
         if not st.initial:
@@ -211,7 +210,7 @@ class Hub:
         return {"t": self.t, "epoch": st.final_epoch(), "slots": slots, "links": links}
 
     def _metric(self) -> list:
-        from ..summary import live_errors
+        from shoal.launch.analysis.summary import live_errors
 
         try:
             err = live_errors(self.s, self.state)

@@ -17,9 +17,8 @@ import time
 
 from shoal import scenario as sc
 from shoal import wire
-
-from .hub import Hub, init_message
-from .server import PortInUse, ViewServer
+from shoal.launch.view.hub import Hub, init_message
+from shoal.launch.view.server import PortInUse, ViewServer
 
 FOXGLOVE_PORT = 8765  # the Foxglove app's default for a Foxglove WebSocket connection
 
@@ -134,7 +133,7 @@ class Session:
                 return self
         port = getattr(self.args, "foxglove", None)
         if port is not None:
-            from .foxglove_live import FoxgloveLive
+            from shoal.launch.view.foxglove_live import FoxgloveLive
 
             if not 0 < port < 65536:
                 self.code = 2

@@ -18,13 +18,11 @@ from pathlib import Path
 import msgspec
 from mcap.reader import make_reader
 
+from shoal import exitcodes, wire
 from shoal import scenario as sc
-from shoal import wire
+from shoal.launch.view.hub import Hub, init_message
+from shoal.launch.view.server import PortInUse, ViewServer
 
-from .hub import Hub, init_message
-from .server import PortInUse, ViewServer
-
-EXIT_OK, EXIT_INPUT = 0, 2
 FLUSH_S = 0.5
 #: the bus message kinds the page draws (others are not even decoded)
 DRAWN = (wire.Truth, wire.Status, wire.Tx, wire.Rx, wire.Event, wire.Clock)
@@ -40,7 +38,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def load(directory: Path) -> tuple[sc.Scenario, Hub]:
     """The scenario and a hub holding the whole run (raises FileNotFoundError naming it)."""
-    from ..scenarios import read_resolved
+    from shoal.launch.inputs.scenarios import read_resolved
 
     mcap_path, scen_path = directory / "run.mcap", directory / "scenario.json"
     for need in (mcap_path, scen_path):
@@ -79,15 +77,15 @@ def main(args) -> int:
         s, hub = load(Path(args.dir))
     except FileNotFoundError as e:
         print(f"error: {e}", file=sys.stderr)
-        return EXIT_INPUT
+        return exitcodes.INPUT
     except (sc.ScenarioError, ValueError) as e:
         print(f"error: {Path(args.dir) / 'scenario.json'}: {e}", file=sys.stderr)
-        return EXIT_INPUT
+        return exitcodes.INPUT
     try:
         server = ViewServer(hub, init_message(s, "replay"), port=args.port, live=False)
     except PortInUse as e:
         print(f"error: --port {args.port}: {e}", file=sys.stderr)
-        return EXIT_INPUT
+        return exitcodes.INPUT
     with server:
         print(f"view: {server.url} (replay of {args.dir}, {hub.t:.1f} sim s; Ctrl-C to stop)",
               flush=True)
@@ -95,4 +93,4 @@ def main(args) -> int:
             time.sleep(args.for_s if args.for_s is not None else 1e9)
         except KeyboardInterrupt:
             pass
-    return EXIT_OK
+    return exitcodes.OK

@@ -3,7 +3,7 @@
     every live vehicle's latest Status has phase "arrived" in the same epoch, and the
     vehicles arrived in that epoch are exactly that epoch's members.
 
-The launcher's run state (``shoal.launch.state``), the world process (which stops the run
+The launcher's run state (``shoal.launch.analysis.state``), the world process (which stops the run
 itself, docs/sync.md) and the in-process runner all decide with this one function.
 """
 

@@ -4,7 +4,7 @@ A scenario is TOML text turned into immutable structs.  Unknown keys, wrong type
 impossible values raise :class:`ScenarioError` whose message names the key, e.g.
 ``scenario key 'pattern.d_e': Expected `float` > 0.0``.  ``--set section.key=value``
 overrides are applied to the raw table before validation, so they are checked the same
-way.  Reading files is the caller's job (``shoal.launch.scenarios``); this module is pure.
+way.  Reading files is the caller's job (``shoal.launch.inputs.scenarios``); this module is pure.
 """
 
 import math

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from shoal.launch.cli import main as cli_main
 
 from shoal.assign import METHODS, plan
+from shoal.launch.cli import main as cli_main
 from shoal.pattern import make_pattern
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "scenarios" / "examples"

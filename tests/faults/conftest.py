@@ -38,7 +38,7 @@ collisions = "none"
 
 
 def small(seed: int, faults=(), sets=()) -> sc.Scenario:
-    from shoal.launch import faults as fl
+    from shoal.launch.inputs import faults as fl
 
     return fl.with_cli_faults(sc.loads(SMALL.format(seed=seed), list(sets)), list(faults))
 

@@ -4,9 +4,9 @@ are refused with a message naming the problem; shoal run exits 2 and starts noth
 import subprocess
 
 import pytest
-from shoal.launch import faults
 
 from shoal import scenario as sc
+from shoal.launch.inputs import faults
 
 from .conftest import SHOAL, small, write_small
 

@@ -8,8 +8,8 @@ import json
 import math
 
 import pytest
-from shoal.launch import faults
 
+from shoal.launch.experiments import faults as fault_runs
 from shoal.scenario import eps_tr
 from shoal.vehicle.planning import hull_clearance
 
@@ -39,7 +39,7 @@ def test_the_kills_that_used_to_put_a_slot_on_the_dead_hull(seed, tmp_path):
 def check_kill(seed, victim, at, tmp_path):
     """Kill ``victim`` at ``at`` s (scan, share, transit or after arrival) and check."""
     s = small(seed, [f"kill:{victim}@{at}"])
-    r = faults.run_inproc(s, tmp_path / "kill")
+    r = fault_runs.run_inproc(s, tmp_path / "kill")
     assert r["crash"] is None and r["converged"] and r["liveness"]["ok"], r["liveness"]
     survivors = [v for v in range(1, N + 1) if v != victim]
     plan = final_plan(r)

@@ -7,7 +7,8 @@ apex (ord 0, the paper's leader) is tested deterministically in-process
 (test_inproc_process_faults.py)."""
 
 import pytest
-from shoal.launch import recorder
+
+from shoal.launch.analysis import recorder
 
 from .conftest import N, assert_safe_and_accounted, final_plan
 

@@ -11,10 +11,10 @@ import time
 from types import SimpleNamespace
 
 import pytest
-from shoal.launch import recorder
-from shoal.world import acl
 
 from shoal import keys, wire, zconf
+from shoal.launch.analysis import recorder
+from shoal.world import acl
 
 from .conftest import SHOAL, N, assert_safe_and_accounted, write_small
 

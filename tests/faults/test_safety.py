@@ -3,10 +3,9 @@
 
 from collections import Counter
 
-from shoal.launch import safety
-from shoal.launch.state import RunState
-
 from shoal import keys, wire
+from shoal.launch.analysis import safety
+from shoal.launch.analysis.state import RunState
 
 
 def st(src, epoch, coord, digest, ord_, phase="transit", t=10.0, **kw):

@@ -6,7 +6,7 @@ import sys
 import time
 from pathlib import Path
 
-from shoal.launch.supervisor import ProcSpec, Supervisor
+from shoal.launch.processes.supervisor import ProcSpec, Supervisor
 
 SLEEPER = (sys.executable, "-c", "import time, signal, sys\n"
            "signal.signal(signal.SIGTERM, lambda *a: sys.exit(0))\n"

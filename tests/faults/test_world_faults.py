@@ -5,10 +5,10 @@ every vehicle, safety holds, the accounting is exact, and the fault left its tra
 import math
 
 import pytest
-from shoal.launch import faults
-from shoal.world.sim import World
 
 from shoal import keys, wire
+from shoal.launch.experiments import faults as fault_runs
+from shoal.world.sim import World
 
 from .conftest import N, assert_safe_and_accounted, final_plan, small
 
@@ -92,7 +92,7 @@ def _check_trace(kind: str, r: dict) -> None:
 @pytest.mark.parametrize("kind", sorted(KINDS))
 def test_each_world_fault_during_a_run_still_builds_the_pyramid_safely(kind, seed, tmp_path):
     s = small(seed, [KINDS[kind]])
-    r = faults.run_inproc(s, tmp_path / "run")
+    r = fault_runs.run_inproc(s, tmp_path / "run")
     assert r["crash"] is None
     assert r["converged"], r["end_reason"]
     assert r["liveness"]["ok"], r["liveness"]

@@ -102,7 +102,7 @@ class Synthetic:
         return [(k, m) for _, k, m in out]
 
     def state(self):
-        from shoal.launch.state import RunState
+        from shoal.launch.analysis.state import RunState
 
         st = RunState(RUN, self.n)
         for who in ["world"] + [f"agent/{v}" for v in self.ids]:

@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import pytest
+
 from shoal.launch import cli
 
 SHOAL = (sys.executable, "-m", "shoal.launch.cli")
@@ -82,20 +83,21 @@ def test_no_password_on_any_planned_command_line(tmp_path):
     for module in ("shoal.world.process", "shoal.agents.process"):
         if importlib.util.find_spec(module) is None:
             pytest.skip(f"{module} not built yet")
-    from shoal.launch import run, scenarios
+    from shoal.launch.inputs import scenarios
+    from shoal.launch.processes import specs
 
     s = scenarios.load("paper-blender-6")[0]
     creds = {"world": "-w0rld", "launcher": "-l"} | {f"vehicle{i}": f"--v{i}" for i in range(1, 7)}
     for tls in (False, True):
-        specs = run.plan(s, tmp_path, 7447, "r-1", creds, tls=tls)
-        for spec in specs[1:]:
+        planned = specs.plan(s, tmp_path, 7447, "r-1", creds, tls=tls)
+        for spec in planned[1:]:
             args = cli.build_parser(spec.argv[3]).parse_args(list(spec.argv[3:]))
             assert args.password is None
             assert args.password_file == str(tmp_path / "auth" / f"{args.user}.password")
             assert (args.tls_root_ca == str(tmp_path / "auth" / "ca.crt")) == tls
             assert all(a.startswith("tls/") == tls for a in args.connect)
             assert not any(pw in " ".join(spec.argv) for pw in creds.values())
-        assert ("--tls" in specs[0].argv) == tls
+        assert ("--tls" in planned[0].argv) == tls
 
 
 def test_dry_run_tls_names_the_tls_endpoint(tmp_path):

@@ -3,7 +3,8 @@
 import io
 
 import pytest
-from shoal.launch.progress import Progress, format_line, format_phases
+
+from shoal.launch.analysis.progress import Progress, format_line, format_phases
 
 
 class FakeTTY(io.StringIO):

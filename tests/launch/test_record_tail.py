@@ -6,10 +6,9 @@ import json
 from collections import Counter
 from types import SimpleNamespace
 
-from shoal.launch.recorder import Recorder
-from shoal.launch.run import Launch
-
 from shoal import wire
+from shoal.launch.analysis.recorder import Recorder
+from shoal.launch.processes.launch import Launch
 
 
 class Progress:

@@ -5,10 +5,10 @@ import json
 
 import msgspec
 from mcap.reader import make_reader
-from shoal.launch import recorder
-from shoal.launch.view.foxglove import TOPICS
 
 from shoal import keys, wire
+from shoal.launch.analysis import recorder
+from shoal.launch.view.foxglove import TOPICS
 
 RUN = "rec-1"
 

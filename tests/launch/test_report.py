@@ -8,9 +8,9 @@ import cv2
 import matplotlib.image as mpimg
 import numpy as np
 import pytest
-from shoal.launch import recorder, report, video
 
 from shoal import wire
+from shoal.launch.analysis import recorder, report, video
 
 SHOAL = (sys.executable, "-m", "shoal.launch.cli")
 
@@ -96,7 +96,7 @@ def test_video_has_one_frame_per_time_step(synthetic, tmp_path):
 
 
 def test_video_without_truth_is_an_error(tmp_path):
-    from shoal.launch.state import RunState
+    from shoal.launch.analysis.state import RunState
 
     with pytest.raises(ValueError, match="no ground truth"):
         video.write(tmp_path / "x.mp4", {}, RunState("r", 1))

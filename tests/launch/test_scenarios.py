@@ -6,10 +6,10 @@ import sys
 
 import numpy as np
 import pytest
-from shoal.launch import scenarios
 
 from shoal import scenario as sc
 from shoal import spawn
+from shoal.launch.inputs import scenarios
 
 SHOAL = (sys.executable, "-m", "shoal.launch.cli")
 

@@ -8,6 +8,7 @@ import sys
 import time
 
 import pytest
+
 from shoal.proc.signals import Interrupt, StopFlag
 
 CHILD = """

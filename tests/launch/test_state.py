@@ -1,9 +1,9 @@
 """RunState: the completion rule, t_cvg, phase accounting, liveliness."""
 
 import pytest
-from shoal.launch.state import RunState
 
 from shoal import keys, wire
+from shoal.launch.analysis.state import RunState
 
 RUN = "st-1"
 

@@ -4,7 +4,8 @@ import sys
 import time
 
 import pytest
-from shoal.launch.supervisor import ProcSpec, Supervisor, SupervisorError
+
+from shoal.launch.processes.supervisor import ProcSpec, Supervisor, SupervisorError
 
 PY = sys.executable
 # a child that starts a grandchild (same process group) and then sleeps
@@ -86,7 +87,7 @@ def test_a_child_stuck_at_shutdown_leaves_its_stacks_in_its_log(tmp_path):
 
 
 def test_children_get_single_threaded_numeric_pools_unless_the_user_chose(tmp_path):
-    from shoal.launch.supervisor import THREAD_POOLS, child_env
+    from shoal.launch.processes.supervisor import THREAD_POOLS, child_env
 
     env = child_env({"PATH": "/bin", "OMP_NUM_THREADS": "4"})
     assert env["OMP_NUM_THREADS"] == "4" and env["PATH"] == "/bin"

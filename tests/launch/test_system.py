@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from shoal.launch import recorder
+
+from shoal.launch.analysis import recorder
 
 pytestmark = pytest.mark.system
 SHOAL = (sys.executable, "-m", "shoal.launch.cli")

@@ -20,12 +20,12 @@ import cv2
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from shoal.launch import recorder
-from shoal.launch.scenarios import read_resolved
-from shoal.launch.view import hub as vh
-from shoal.launch.view.foxglove import TOPICS, frame_of
 
 from shoal import wire
+from shoal.launch.analysis import recorder
+from shoal.launch.inputs.scenarios import read_resolved
+from shoal.launch.view import hub as vh
+from shoal.launch.view.foxglove import TOPICS, frame_of
 
 from .browser import Browser
 

@@ -10,6 +10,7 @@ import sys
 import time
 
 import aiohttp
+
 from shoal.launch import cli
 from shoal.launch.view.foxglove import TOPICS
 

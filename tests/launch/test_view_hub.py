@@ -1,11 +1,11 @@
 """The view's hub: what a page is sent, from the bus messages of a run (no browser)."""
 
 import numpy as np
-from shoal.launch.summary import parent_ords
-from shoal.launch.view import hub as vh
 
 from shoal import keys, wire
 from shoal import scenario as sc
+from shoal.launch.analysis.summary import parent_ords
+from shoal.launch.view import hub as vh
 
 RUN = "synthetic-1"
 

@@ -4,10 +4,10 @@ import asyncio
 import json
 
 import aiohttp
-from shoal.launch.view import hub as vh
-from shoal.launch.view.server import ViewServer
 
 from shoal import wire
+from shoal.launch.view import hub as vh
+from shoal.launch.view.server import ViewServer
 
 from .test_view_hub import scenario
 

@@ -5,7 +5,7 @@
 
 Connects as user ``launcher``, waits for the world's and every vehicle's liveliness token,
 sends ``Ctl(start)`` (re-sent each second until the clock moves), feeds every bus message
-into a :class:`shoal.launch.state.RunState` and prints one JSON line per event on stdout:
+into a :class:`shoal.launch.analysis.state.RunState` and prints one JSON line per event on stdout:
 ``ready``, ``started``, ``complete`` (members, t; each time the formation becomes complete),
 ``vanished`` / ``appeared`` (agent liveliness).  SIGTERM: ``Ctl(stop)``, exit 0.
 """
@@ -17,10 +17,9 @@ import sys
 import time
 from types import SimpleNamespace
 
-from shoal.launch.run import bus_keys
-from shoal.launch.state import RunState
-
 from shoal import keys, wire, zconf
+from shoal.launch.analysis.state import RunState
+from shoal.launch.processes.bus import bus_keys
 
 
 def say(**event) -> None:

@@ -4,18 +4,21 @@ import json
 from argparse import Namespace
 
 import pytest
-from shoal.launch import inproc, scenarios
-from shoal.launch import summary as sm
-from shoal.launch.recorder import read as read_mcap
 
+from shoal import exitcodes
 from shoal import scenario as sc
+from shoal.launch.analysis import summary as sm
+from shoal.launch.analysis.recorder import read as read_mcap
+from shoal.launch.inproc import command as inproc_cmd
+from shoal.launch.inproc import runner as inproc
+from shoal.launch.inputs import scenarios
 
 
 def run_inproc(tmp_path, name, *sets, seed=None):
     s, _ = scenarios.load("paper-blender-6", list(sets), seed)
     out = tmp_path / name
     args = Namespace(progress="never", no_record=False)
-    code = inproc.execute(args, s, out, f"{s.name}-{s.seed}")
+    code = inproc_cmd.execute(args, s, out, f"{s.name}-{s.seed}")
     return code, json.loads((out / "summary.json").read_text()), out
 
 
@@ -75,7 +78,7 @@ def test_outputs_are_those_of_a_run_and_consistent(twice):
 
 def test_not_converged_by_max_sim_s_is_exit_3(tmp_path):
     code, s, _ = run_inproc(tmp_path, "short", "run.max_sim_s=30")
-    assert code == 3 and not s["converged"] and s["t_cvg_s"] is None
+    assert code == exitcodes.NOT_CONVERGED and not s["converged"] and s["t_cvg_s"] is None
     assert s["end_reason"].startswith("max_sim_s") and abs(s["t_end_s"] - 30.0) < 1e-6
 
 

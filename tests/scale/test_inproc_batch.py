@@ -9,10 +9,12 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from shoal.launch import inproc, scaling, scenarios
 
 from shoal import scenario as sc
 from shoal import wire
+from shoal.launch.experiments import scaling
+from shoal.launch.inproc import runner as inproc
+from shoal.launch.inputs import scenarios
 from shoal.vehicle import planning
 from shoal.vehicle.events import RxBatch, RxEvent, SenseEvent, SetTimer
 

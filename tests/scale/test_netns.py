@@ -28,10 +28,11 @@ import time
 from pathlib import Path
 
 import pytest
-from shoal.launch import scenarios, tls
-from shoal.world import acl
 
 from shoal import scenario as sc
+from shoal.launch.inputs import scenarios
+from shoal.launch.processes import tls
+from shoal.world import acl
 
 N = 6
 CUT = 6

@@ -6,9 +6,12 @@ import math
 import sys
 
 import pytest
-from shoal.launch import cli, results, scaling, scenarios, sweep
 
 from shoal import scenario as sc
+from shoal.launch import cli
+from shoal.launch.analysis import results
+from shoal.launch.experiments import grid, scaling, sweep
+from shoal.launch.inputs import scenarios
 from shoal.vehicle import acoustic as ac
 
 BASE = ["paper-blender-6", "--count", "4", "--inproc", "--no-record", "--progress", "never"]
@@ -150,12 +153,12 @@ def test_explicit_positions_become_a_spawn_of_the_same_density_and_faults_are_tr
 
 
 def test_seed_lists():
-    assert sweep.parse_seeds("3") == [1, 2, 3]
-    assert sweep.parse_seeds("5-7") == [5, 6, 7]
-    assert sweep.parse_seeds("9,2") == [9, 2]
+    assert grid.parse_seeds("3") == [1, 2, 3]
+    assert grid.parse_seeds("5-7") == [5, 6, 7]
+    assert grid.parse_seeds("9,2") == [9, 2]
     for bad in ("0", "x", "7-5", ""):
         with pytest.raises(ValueError):
-            sweep.parse_seeds(bad)
+            grid.parse_seeds(bad)
 
 
 def test_random_obstacles_differ_per_seed_and_stay_in_the_spawn_region():

@@ -9,10 +9,10 @@ import itertools
 
 import numpy as np
 import pytest
-from shoal.world import barrier as b
 
 from shoal import wire
 from shoal.vehicle.host import step_of
+from shoal.world import barrier as b
 
 DT = 0.05
 

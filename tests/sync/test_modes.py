@@ -13,7 +13,8 @@ import sys
 import time
 
 import pytest
-from shoal.launch.summary import without_wall_clock
+
+from shoal.launch.analysis.summary import without_wall_clock
 
 SHOAL = (sys.executable, "-m", "shoal.launch.cli")
 #: what is allowed to differ between the modes: the mode itself and the rtf asked for

@@ -10,9 +10,9 @@ import sys
 from collections import Counter
 
 import pytest
-from shoal.launch import recorder
 
-from shoal import wire
+from shoal import exitcodes, wire
+from shoal.launch.analysis import recorder
 
 SHOAL = (sys.executable, "-m", "shoal.launch.cli")
 
@@ -24,7 +24,7 @@ def test_at_31_vehicles_the_record_holds_every_rx_the_world_published(tmp_path):
                         "run.max_sim_s=40", "--set", "swarm.spawn.area=[[-14.0, -14.0], [14.0, 14.0]]",
                         "--rtf", "max", "--out", str(out), "--progress",
                         "never"], capture_output=True, text=True, timeout=600)
-    assert r.returncode == 3, r.stderr[-3000:]  # not complete at 40 s: the sharing phase
+    assert r.returncode == exitcodes.NOT_CONVERGED, r.stderr[-3000:]  # not complete at 40 s: the sharing phase
     world = json.loads((out / "world.json").read_text())
     published = world["traffic"]["packets_delivered"] + world["traffic"]["duplicates"]
     kinds = Counter(type(m).__name__ for _, m, _, _ in recorder.read(out / "run.mcap")

@@ -15,7 +15,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from shoal.world.channel import AcousticChannel
 
 from shoal import wire
 from shoal.rng import stream
@@ -31,6 +30,7 @@ from shoal.vehicle.events import (
     Transmit,
 )
 from shoal.vehicle.machine import Vehicle
+from shoal.world.channel import AcousticChannel
 
 BLOCK_S = 0.5
 

@@ -9,10 +9,10 @@ import threading
 import time
 
 import pytest
-from shoal.agents.process import close_bounded
-from shoal.world import router
 
 from shoal import zconf
+from shoal.agents.process import close_bounded
+from shoal.world import router
 
 pytestmark = pytest.mark.system
 

@@ -10,10 +10,10 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from shoal.agents.process import Agent
 
 from shoal import scenario as sc
 from shoal import wire
+from shoal.agents.process import Agent
 
 SCEN = sc.loads("""
 name = "order"

@@ -7,9 +7,9 @@ import sys
 import time
 
 import pytest
-from shoal.world import router
 
-from shoal import keys, wire
+from shoal import exitcodes, keys, wire
+from shoal.world import router
 
 RUN = "agtest"
 VID = 3
@@ -148,11 +148,11 @@ def test_agent_publishes_only_its_own_keys_and_exits_0_on_sigterm(scenario_file)
 
 
 @pytest.mark.system
-def test_agent_without_router_exits_3_with_a_clear_message(scenario_file):
+def test_agent_without_router_exits_no_bus_with_a_clear_message(scenario_file):
     ep = f"tcp/127.0.0.1:{free_port()}"
     r = subprocess.run(agent_cmd(scenario_file, ep, "--connect-timeout-ms", "500"),
                        capture_output=True, text=True, timeout=30)
-    assert r.returncode == 3
+    assert r.returncode == exitcodes.NO_BUS  # 4: not 3, which is shoal run's "not converged"
     assert "cannot reach the router" in r.stderr and ep in r.stderr
 
 

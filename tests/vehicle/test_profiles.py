@@ -12,9 +12,10 @@ import json
 from argparse import Namespace
 
 import pytest
-from shoal.launch import inproc, scenarios
 
 from shoal import scenario as sc
+from shoal.launch.inproc import command as inproc_cmd
+from shoal.launch.inputs import scenarios
 
 PAPER_CONSENSUS = (0.4004, 0.4696)  # the paper's Table 1 consensus maxima (distance, angle)
 
@@ -22,7 +23,7 @@ PAPER_CONSENSUS = (0.4004, 0.4696)  # the paper's Table 1 consensus maxima (dist
 def run(tmp_path, name, seed, *sets):
     s, _ = scenarios.load("paper-blender-6", list(sets), seed)
     out = tmp_path / name
-    code = inproc.execute(Namespace(progress="never", no_record=True), s, out, name)
+    code = inproc_cmd.execute(Namespace(progress="never", no_record=True), s, out, name)
     return code, json.loads((out / "summary.json").read_text()), out
 
 

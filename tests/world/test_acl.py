@@ -9,9 +9,9 @@ import sys
 import time
 
 import pytest
-from shoal.world import acl, router
 
-from shoal import keys, zconf
+from shoal import exitcodes, keys, zconf
+from shoal.world import acl, router
 
 RUN, COUNT = "acltest", 6
 
@@ -213,4 +213,4 @@ def test_bad_endpoint_and_busy_port_fail_clearly(tmp_path):
         s.bind(("127.0.0.1", 0))
         s.listen()
         r = run_router("--listen", f"tcp/127.0.0.1:{s.getsockname()[1]}", "--no-auth")
-    assert r.returncode == 3 and "cannot listen" in r.stderr and "ready" not in r.stdout
+    assert r.returncode == exitcodes.NO_BUS and "cannot listen" in r.stderr and "ready" not in r.stdout

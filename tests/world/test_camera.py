@@ -8,10 +8,10 @@ import math
 
 import numpy as np
 import pytest
-from shoal.world.sim import World
 
 from shoal import obstacles as obs
 from shoal import scenario, wire
+from shoal.world.sim import World
 
 EXACT = ["noise.img_frac=0.0", "noise.compass_deg=0.0", "camera.dropout=0.0"]
 CERTAIN = ["camera.falloff_start=1.0", "camera.p_at_range=1.0"]

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from shoal.world.channel import AcousticChannel
 
 from shoal.ids import BROADCAST, VehicleId, vehicle_ids
 from shoal.rng import stream
 from shoal.scenario import Channel
+from shoal.world.channel import AcousticChannel
 
 
 def make(n=5, seed=0, **cfg):

@@ -7,12 +7,12 @@ import math
 
 import numpy as np
 import pytest
-from shoal.world.channel import AcousticChannel
-from shoal.world.medium import transmission_loss_db
 
 from shoal.ids import vehicle_ids
 from shoal.rng import stream
 from shoal.scenario import Channel
+from shoal.world.channel import AcousticChannel
+from shoal.world.medium import transmission_loss_db
 
 C = 1500.0
 

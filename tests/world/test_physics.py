@@ -4,9 +4,9 @@ import math
 
 import numpy as np
 import pytest
-from shoal.world.sim import World
 
 from shoal import scenario, wire
+from shoal.world.sim import World
 
 
 def make(positions, extra="", seed=0, sets=()):
@@ -236,9 +236,9 @@ def test_a_cross_current_within_thrust_is_compensated_on_track_and_at_hold():
 def test_autopilot_reports_are_always_valid_on_the_wire_even_when_pushed_back():
     """A hull pushed backwards has negative progress; its report must still decode."""
     import numpy as np
-    from shoal.world.autopilot import Autopilots
 
     from shoal import wire
+    from shoal.world.autopilot import Autopilots
 
     ap = Autopilots.__new__(Autopilots)
     ap.seq = np.array([3])

@@ -13,11 +13,11 @@ import sys
 import cv2
 import numpy as np
 import pytest
+
+from shoal import scenario
 from shoal.world.camera_rendered import RenderedCameras
 from shoal.world.camera_video import CameraVideo
 from shoal.world.sim import World
-
-from shoal import scenario
 
 QUIET = ["camera.dropout=0.0", "noise.compass_deg=0.0"]
 RENDERED = ["camera.mode=rendered", *QUIET]

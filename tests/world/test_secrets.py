@@ -10,10 +10,10 @@ import sys
 import pytest
 from cryptography import x509
 from cryptography.hazmat.primitives.asymmetric import ec
-from shoal.launch import credentials, tls
-from shoal.world import acl
 
 from shoal import secret_io
+from shoal.launch.processes import credentials, tls
+from shoal.world import acl
 
 SHOAL = (sys.executable, "-m", "shoal.launch.cli")
 

@@ -5,10 +5,10 @@ import math
 import msgspec
 import numpy as np
 import pytest
-from shoal.world.camera import MAX_PENDING
-from shoal.world.sim import World
 
 from shoal import keys, scenario, wire
+from shoal.world.camera import MAX_PENDING
+from shoal.world.sim import World
 
 SCENE = """
 name = "sim"

@@ -13,10 +13,10 @@ import threading
 import time
 
 import pytest
-from shoal.launch import tls
-from shoal.world import acl, router
 
-from shoal import keys, zconf
+from shoal import exitcodes, keys, zconf
+from shoal.launch.processes import tls
+from shoal.world import acl, router
 
 RUN, COUNT = "tlstest", 2
 SHOAL = (sys.executable, "-m", "shoal.launch.cli")
@@ -111,7 +111,7 @@ def test_agent_with_a_certificate_that_does_not_match_exits_2(tls_router):
     assert r.returncode == 2, r.stderr
     assert str(other_ca) in r.stderr and ep in r.stderr and "does not match" in r.stderr
     r = agent(f"tls/127.0.0.1:{free_port()}", auth, other_ca)  # nobody listens there
-    assert r.returncode == 3 and "cannot reach the router" in r.stderr, r.stderr
+    assert r.returncode == exitcodes.NO_BUS and "cannot reach the router" in r.stderr, r.stderr
 
 
 class Sniffer:

@@ -18,11 +18,11 @@ from collections import Counter, defaultdict
 from pathlib import Path
 
 import pytest
+
+from shoal import exitcodes, keys, rng, wire, zconf
+from shoal.ids import BROADCAST, VehicleId, vehicle_ids
 from shoal.world import acl, router
 from shoal.world.channel import AcousticChannel
-
-from shoal import keys, rng, wire, zconf
-from shoal.ids import BROADCAST, VehicleId, vehicle_ids
 
 HERE = Path(__file__).resolve().parent
 RUN = "wproc"
@@ -314,7 +314,7 @@ def test_unreachable_router_and_bad_scenario_exit_codes(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(HERE))
     r = subprocess.run(world_cmd(scn, free_endpoint(), tmp_path / "o"), env=env,
                        capture_output=True, text=True, timeout=30)
-    assert r.returncode == 3 and "cannot reach the router" in r.stderr
+    assert r.returncode == exitcodes.NO_BUS and "cannot reach the router" in r.stderr
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "x"\n[swarm]\ncount = 2\npositions = [[0.0, 0.0, 0.0]]\n')
     r = subprocess.run(world_cmd(bad, free_endpoint(), tmp_path / "o"), env=env,
@@ -325,9 +325,8 @@ def test_unreachable_router_and_bad_scenario_exit_codes(tmp_path):
 
 # ---------------------------------------------------------------- pure parts of the adapter
 def test_load_scenario_toml_json_name_and_errors(tmp_path):
-    from shoal.world.process import load_scenario
-
     from shoal import scenario as sc
+    from shoal.world.process import load_scenario
 
     toml = write_scenario(tmp_path)
     js = write_scenario(tmp_path, json_too=True)

@@ -13,9 +13,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from shoal import exitcodes
 from shoal.world import acl
-
-EXIT_USAGE = 2
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -34,19 +33,19 @@ def main(args: argparse.Namespace) -> int:
     if args.host and not args.tls:
         print("shoal auth: --host names the router in its TLS certificate: add --tls",
               file=sys.stderr)
-        return EXIT_USAGE
+        return exitcodes.INPUT
     try:
         creds = acl.make_credentials(args.count)
         acl.write_auth_dir(args.dir, creds)
         if args.tls:
-            from . import tls
+            from shoal.launch.processes import tls
 
             tls.write_tls(args.dir, args.run, args.host, args.days)
     except (ValueError, OSError) as e:
         print(f"shoal auth: {args.dir}: {e}", file=sys.stderr)
-        return EXIT_USAGE
+        return exitcodes.INPUT
     print(f"{args.dir}: {acl.DICTIONARY} (the router's), "
           + ", ".join(acl.password_file("", u).name for u in creds)
           + (f", {acl.CA_CERT} (for every client), {acl.ROUTER_CERT}, {acl.ROUTER_KEY}"
              if args.tls else ""))
-    return 0
+    return exitcodes.OK

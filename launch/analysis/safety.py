@@ -15,7 +15,7 @@ Safety (``summary.json`` ``safety``):
 * **no hard contact** - no hull-hull contact faster than :data:`MAX_CONTACT_MPS`.
 
 Liveness (``liveness``): the formation was complete (launcher rule, docs/run.md) within
-``budget_s`` of sim time after the last fault healed (:func:`shoal.launch.faults.settle_time`).
+``budget_s`` of sim time after the last fault healed (:func:`shoal.launch.inputs.faults.settle_time`).
 
 Accounting (``accounting``): ``packets_sent == delivered + sum(dropped)`` exactly; every
 packet the world delivered is on the bus once (``rx_unique == packets_delivered``, copies ==
@@ -36,8 +36,7 @@ from mcap.reader import make_reader
 
 from shoal import keys, wire
 from shoal import scenario as sc
-
-from .faults import settle_time
+from shoal.launch.inputs.faults import settle_time
 
 #: m/s: a hull-hull contact faster than this is a collision (a hull at half its cruise
 #: speed, 0.5 m/s, meeting a hull at rest; slower touches are the pushes of crowding)

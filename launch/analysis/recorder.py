@@ -60,7 +60,7 @@ class Recorder:
         self.path = Path(path)
         self._file = open(self.path, "wb")
         self._w = Writer(self._file, compression=CompressionType.ZSTD)
-        self._w.start(profile=PROFILE, library="shoal.launch.recorder")
+        self._w.start(profile=PROFILE, library="shoal.launch.analysis.recorder")
         if metadata:
             self._w.add_metadata("run", {k: str(v) for k, v in metadata.items()})
         self._schemas = {t: self._w.register_schema(t.__name__, "jsonschema", json_schema(t))
@@ -78,10 +78,10 @@ class Recorder:
         self.scene_errors: dict[str, int] = {}
 
     def _foxglove(self, scenario):
-        from .view.foxglove import Scene
+        from shoal.launch.view.foxglove import Scene
 
         if scenario is None and (self.path.parent / "scenario.json").exists():
-            from .scenarios import read_resolved
+            from shoal.launch.inputs.scenarios import read_resolved
 
             try:
                 scenario = read_resolved(self.path.parent / "scenario.json")

@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .state import RunState
+from shoal.launch.analysis.state import RunState
 
 PHASE_BGR = {"scan": (200, 120, 0), "share": (200, 0, 200), "plan": (0, 160, 255),
              "transit": (40, 40, 220), "adwcc": (0, 170, 0), "consensus": (0, 170, 0),

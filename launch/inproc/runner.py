@@ -2,7 +2,7 @@
 
 No Zenoh, no real time, no threads: a virtual clock and a fixed event order, so the same
 scenario and seed give the same ``summary.json`` bit for bit (apart from the wall-clock
-keys listed in :data:`shoal.launch.summary.WALL_CLOCK_KEYS`).  The world
+keys listed in :data:`shoal.launch.analysis.summary.WALL_CLOCK_KEYS`).  The world
 (:class:`shoal.world.sim.World`, its channel model included) and the vehicles
 (:class:`shoal.vehicle.machine.Vehicle`) are exactly the objects the world and agent
 processes drive; only the adapters differ (docs/scaling.md):
@@ -31,9 +31,6 @@ wall time each delivery took is reported under ``reaction_lag_ms``, a wall-clock
 from __future__ import annotations
 
 import heapq
-import json
-import os
-import sys
 import time
 from pathlib import Path
 
@@ -45,9 +42,6 @@ from shoal import scenario as sc
 from shoal.rng import stream
 from shoal.vehicle.host import Host, step_of
 
-from shoal.proc.signals import Interrupt
-
-EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 #: process faults this runner applies itself (the world applies the channel/camera kinds)
 PROCESS_FAULTS = ("kill", "restart", "pause")
 #: at most this many handle-time samples are kept for the reaction-lag percentiles
@@ -83,9 +77,8 @@ class InprocRun:
 
     def __init__(self, s: sc.Scenario, run: str, out: Path | None = None,
                  record: bool = True, clock=time.perf_counter):
+        from shoal.launch.analysis.state import RunState
         from shoal.world.sim import World
-
-        from .state import RunState
 
         self.s, self.run_name, self.out, self.clock = s, run, out, clock
         self.world = World(s, run)
@@ -101,7 +94,7 @@ class InprocRun:
         self.settle_t = sc.settle_time(s)
         self.recorder = None
         if record and out is not None:
-            from .recorder import Recorder
+            from shoal.launch.analysis.recorder import Recorder
 
             self.recorder = Recorder(out / "run.mcap", {"run": run, "scenario": s.name,
                                                         "seed": s.seed, "mode": "inproc"})
@@ -361,96 +354,3 @@ class InprocRun:
     def close(self) -> None:
         if self.recorder is not None:
             self.recorder.close()
-
-
-# ---------------------------------------------------------------------- the command
-def execute(args, s: sc.Scenario, out: Path, run: str, on_run=None) -> int:
-    """``shoal run --inproc``: run, write the outputs, print the table; the exit code
-    (``on_run(r)`` is called with the :class:`InprocRun` before it starts: the view)."""
-    from . import report, scenarios
-    from . import summary as sm
-    from .progress import Progress, format_line
-
-    wall0 = time.monotonic()
-    cpu0 = time.process_time()
-    out.mkdir(parents=True, exist_ok=True)
-    for stale in ("world.json", "summary.json", "pids.json", "replay.mp4", "run.mcap"):
-        (out / stale).unlink(missing_ok=True)
-    scenarios.write_resolved(out, s)
-    tty = {"auto": None, "always": True, "never": False}[getattr(args, "progress", "auto")]
-    bar = Progress(sys.stdout, tty)
-    r = InprocRun(s, run, out, record=not getattr(args, "no_record", False))
-    if on_run is not None:
-        on_run(r)
-
-    def progress(rr: InprocRun) -> None:
-        wall = time.monotonic()
-        if bar.due(wall):
-            try:
-                err = sm.live_errors(s, rr.state)
-            except Exception:  # a half-formed plan mid-run must never stop the run
-                err = None
-            bar.draw(wall, format_line(rr.world.t, bar.rtf(wall, rr.world.t),
-                                       dict(rr.state.phase_counts()), err, s.swarm.count))
-
-    converged = False
-    with Interrupt() as sig:
-        try:
-            converged = r.run(progress if bar.enabled else None, sig)
-        except Exception as e:  # a bug must still leave a summary saying what happened
-            r.failure = f"{type(e).__name__}: {e}"
-            r.end_reason = "failure"
-        finally:
-            bar.close()
-            r.close()
-    code = EXIT_OK
-    from .recorder import tail as record_tail
-
-    try:
-        world_report = r.world_report()
-        (out / "world.json").write_text(json.dumps(world_report, indent=1, default=sm._default)
-                                        + "\n")
-        summary = sm.assemble(
-            s, r.state, world_report=world_report,
-            processes=[{"name": "inproc", "pid": os.getpid(), "exit_code": 0}],
-            wall_s=time.monotonic() - wall0, run_wall_s=r.wall_run, converged=converged,
-            end_reason=r.end_reason, run=run, failure=r.failure,
-            cpu_s={"launcher": time.process_time() - cpu0, "children": 0.0},
-            recorder={"messages": r.recorder.count, "raw": r.recorder.raw_count,
-                      "tail": record_tail(world_report, r.state.by_kind["Rx"])}
-            if r.recorder else None,
-            reaction_lag_ms=r.lag_stats(), mode="inproc")
-        from . import safety  # the same checks of the recording as a multi-process run
-        from .faults import healed_at
-
-        summary.update(safety.evaluate(s, out / "run.mcap", world_report,
-                                       t_complete=r.world.t if converged else None,
-                                       budget_s=getattr(args, "liveness_budget", None),
-                                       t_heal=healed_at(s, r.state)))
-        sm.write(out / "summary.json", summary)
-        report.render_trajectories(summary, r.state, out / "trajectories.png")
-        if getattr(args, "video", False):  # as a multi-process run does (run.finish)
-            from . import video
-
-            try:
-                video.write(out / "replay.mp4", summary, r.state)
-            except ValueError as e:
-                print(f"warning: no video: {e}", file=sys.stderr)
-        print(report.table(summary))
-    except Exception as e:
-        print(f"error: could not write the run's outputs: {type(e).__name__}: {e}",
-              file=sys.stderr)
-        return EXIT_FAIL
-    if r.interrupted:
-        print(f"interrupted ({r.interrupted})", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    if r.failure:
-        print(f"error: {r.failure}", file=sys.stderr)
-        code = EXIT_FAIL
-    elif not converged:
-        print(f"formation not complete: {r.end_reason}", file=sys.stderr)
-        code = EXIT_NOT_CONVERGED
-    print(f"outputs in {out}: summary.json, "
-          + ("run.mcap, " if r.recorder else "") + "trajectories.png"
-          + (", replay.mp4" if (out / "replay.mp4").exists() else "") + " (in-process run)")
-    return code

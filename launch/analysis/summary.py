@@ -1,6 +1,6 @@
 """``DIR/summary.json``: the outputs-of-a-run contract (DESIGN.md "Outputs of a run").
 
-Assembled from what the launcher observed on the bus (:class:`shoal.launch.state.RunState`:
+Assembled from what the launcher observed on the bus (:class:`shoal.launch.analysis.state.RunState`:
 ground truth, statuses), the world's own report (``DIR/world.json``: traffic accounting)
 and the supervisor's process records.  Positions are ground truth in the world frame.
 
@@ -32,8 +32,7 @@ import numpy as np
 from shoal import metrics, pattern
 from shoal import scenario as sc
 from shoal.ids import VehicleId, vehicle_ids
-
-from .state import RunState
+from shoal.launch.analysis.state import RunState
 
 SUMMARY_VERSION = 1
 #: keys (dotted for nested ones) whose values depend on the wall clock or the machine, not

@@ -1,13 +1,13 @@
 """``shoal sweep SCENARIO``: a grid of runs, resumable, with ``results.csv`` and figures.
 
-    shoal sweep paper-matlab-10 --count 6,10,21,55 --seeds 20 --controller hybrid,consensus \\
+    shoal sweep paper-matlab-10 --count 6,10,21,55 --seeds 20 --controller hybrid,consensus \
         --assign tolc,tolc-uncross,hungarian --out DIR [--jobs J] [--inproc]
 
 Every grid point (N, seed, controller, assignment) is one ``shoal run`` subprocess (multi-
 process, or ``--inproc``), ``--jobs`` of them at a time, in ``DIR/runs/<run id>/`` (run id
 ``n<N>-<controller>-<assignment>-s<seed>``) with its stdout / stderr in ``sweep.out`` /
 ``sweep.err`` and the sweep's verdict in ``outcome.json``.  ``--count`` rescales the
-scenario to N vehicles at constant density (:mod:`shoal.launch.scaling`); ``--obstacles K``
+scenario to N vehicles at constant density (:mod:`shoal.launch.experiments.scaling`); ``--obstacles K``
 replaces its rocks by K random ones per seed (the paper's Fig. 7 protocol).
 
 * **Resumable**: a run whose ``summary.json`` is complete (parses, has the contract keys,
@@ -35,16 +35,19 @@ import signal
 import subprocess
 import sys
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
+from shoal import exitcodes
 from shoal import scenario as sc
-
-from . import results, scaling, scenarios
-
-EXIT_OK, EXIT_FAIL, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
-STATUS_OF_EXIT = {0: "converged", 3: "not_converged", 2: "bad_input"}
-COMPLETE_KEYS = ("converged", "end_reason", "metrics", "traffic", "vehicles")
+from shoal.launch.analysis import results
+from shoal.launch.experiments.grid import (
+    Point,
+    build_grid,
+    complete_summary,
+    last_line,
+    read_outcome,
+    status_of,
+)
 
 
 def add_arguments(p) -> None:
@@ -74,125 +77,6 @@ def add_arguments(p) -> None:
     p.add_argument("--progress", choices=["auto", "always", "never"], default="auto")
 
 
-# ------------------------------------------------------------------------ the grid
-def parse_list(text: str | None, default: list[str]) -> list[str]:
-    if text is None:
-        return default
-    items = [x.strip() for x in text.split(",") if x.strip()]
-    if not items:
-        raise ValueError(f"empty list {text!r}")
-    return items
-
-
-def parse_seeds(text: str) -> list[int]:
-    """``K`` -> 1..K; ``A-B`` -> A..B; ``S1,S2,...`` -> the list."""
-    t = text.strip()
-    try:
-        if "," in t:
-            return [int(x) for x in t.split(",") if x.strip()]
-        if "-" in t[1:]:
-            a, b = t.split("-", 1)
-            lo, hi = int(a), int(b)
-            if hi < lo:
-                raise ValueError
-            return list(range(lo, hi + 1))
-        k = int(t)
-    except ValueError:
-        raise ValueError(f"--seeds {text!r}: give K, A-B or S1,S2,...") from None
-    if k < 1:
-        raise ValueError(f"--seeds {text!r}: K must be >= 1")
-    return list(range(1, k + 1))
-
-
-@dataclass
-class Point:
-    """One grid point and what became of it."""
-
-    run_id: str
-    n: int
-    seed: int
-    controller: str
-    assignment: str
-    scenario: sc.Scenario | None = None
-    error: str | None = None       # a scenario that could not be built
-    status: str = "pending"
-    exit_code: int | None = None
-    wall_s: float | None = None
-    extra: dict = field(default_factory=dict)
-
-    def params(self, name: str) -> dict:
-        return {"run_id": self.run_id, "status": self.status, "exit_code": self.exit_code,
-                "error": self.error, "scenario": name, "N": self.n, "seed": self.seed,
-                "controller": self.controller, "assignment": self.assignment}
-
-
-def build_grid(args) -> tuple[sc.Scenario, list[Point]]:
-    """The base scenario and every grid point.  Raises ScenarioError / ValueError."""
-    base, _ = scenarios.load(args.scenario, args.set)
-    counts = [int(x) for x in parse_list(args.count, [str(base.swarm.count)])]
-    controllers = parse_list(args.controller, [base.strategy.controller])
-    assigns = parse_list(args.assign, [base.strategy.assignment])
-    for c in controllers:
-        if c not in sc.CONTROLLERS:
-            raise ValueError(f"--controller {c!r}: one of {', '.join(sc.CONTROLLERS)}")
-    for a in assigns:
-        if a not in sc.ASSIGNMENTS:
-            raise ValueError(f"--assign {a!r}: one of {', '.join(sc.ASSIGNMENTS)}")
-    seeds = parse_seeds(args.seeds)
-    points = []
-    for n in counts:
-        sized = scaling.scaled(base, n) if args.count is not None else base
-        for seed in seeds:
-            for c in controllers:
-                for a in assigns:
-                    d = sc.to_dict(sized)
-                    d["seed"] = seed
-                    d["strategy"] = {**d["strategy"], "controller": c, "assignment": a}
-                    point = sc.from_dict(d)
-                    if args.obstacles is not None:
-                        point = scaling.random_obstacles(point, args.obstacles)
-                    points.append(Point(f"n{n}-{c}-{a}-s{seed}", n, seed, c, a,
-                                        scenario=point))
-    return base, points
-
-
-# ------------------------------------------------------------------------ completion
-def complete_summary(path: Path) -> dict | None:
-    """The summary if ``path`` holds a complete one (see the module docstring), else None."""
-    try:
-        s = json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return None
-    if not isinstance(s, dict) or any(k not in s for k in COMPLETE_KEYS):
-        return None
-    if str(s.get("end_reason", "")).startswith("interrupted"):
-        return None
-    return s
-
-
-def read_outcome(run_dir: Path) -> dict | None:
-    try:
-        o = json.loads((run_dir / "outcome.json").read_text())
-        return o if isinstance(o, dict) else None
-    except (OSError, ValueError):
-        return None
-
-
-def status_of(code: int | None, summary: dict | None) -> str:
-    if code in STATUS_OF_EXIT and (summary is not None or code == 2):
-        return STATUS_OF_EXIT[code]
-    return "failed"
-
-
-def last_line(path: Path) -> str | None:
-    try:
-        lines = [x for x in Path(path).read_text(errors="replace").splitlines() if x.strip()]
-    except OSError:
-        return None
-    return lines[-1][:300] if lines else None
-
-
-# ------------------------------------------------------------------------ running
 class Sweep:
     def __init__(self, args, base: sc.Scenario, points: list[Point], out: Path):
         self.args, self.base, self.points, self.out = args, base, points, out
@@ -234,7 +118,8 @@ class Sweep:
             s = complete_summary(d / "summary.json")
             o = read_outcome(d)
             if s is not None and (o is None or o.get("status") != "failed"):
-                p.exit_code = o.get("exit_code") if o else (0 if s.get("converged") else 3)
+                p.exit_code = o.get("exit_code") if o else (exitcodes.OK if s.get("converged")
+                                                         else exitcodes.NOT_CONVERGED)
                 p.status = status_of(p.exit_code, s)
                 self.record(p, s)
             elif o is not None and o.get("status") in ("failed", "bad_input") \
@@ -403,14 +288,14 @@ def main(args) -> int:
         base, points = build_grid(args)
     except (sc.ScenarioError, SpawnError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
-        return EXIT_INPUT
+        return exitcodes.INPUT
     out = Path(args.out)
     if args.dry_run:
         for p in points:
             done = complete_summary(out / "runs" / p.run_id / "summary.json") is not None
             print(f"{p.run_id}: {'complete' if done else 'to run'}")
         print(f"{len(points)} runs, jobs {args.jobs}, {'in-process' if args.inproc else 'processes'}")
-        return EXIT_OK
+        return exitcodes.OK
     out.mkdir(parents=True, exist_ok=True)
     meta = {"scenario": base.name, "source": args.scenario, "count": args.count,
             "seeds": args.seeds, "controller": args.controller, "assign": args.assign,
@@ -437,7 +322,7 @@ def main(args) -> int:
         (out / "sweep.json").write_text(json.dumps(meta, indent=1) + "\n")
     rows = [sweep.rows[p.run_id] for p in points if p.run_id in sweep.rows]
     try:
-        from . import plots
+        from shoal.launch.analysis import plots
 
         made = plots.render(out)
         print(f"wrote {out / 'results.csv'} and {len(made)} figures in {out / 'plots'}")
@@ -447,10 +332,10 @@ def main(args) -> int:
     if sweep.stop:
         print(f"interrupted ({sweep.stop}); finished runs kept, rerun to resume",
               file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return exitcodes.INTERRUPTED
     failed = [r["run_id"] for r in rows if r["status"] in ("failed", "bad_input")]
     if failed:
         print(f"{len(failed)} run(s) failed: {', '.join(failed[:10])}"
               + (" ..." if len(failed) > 10 else ""), file=sys.stderr)
-        return EXIT_FAIL
-    return EXIT_OK
+        return exitcodes.FAIL
+    return exitcodes.OK

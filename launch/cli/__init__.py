@@ -14,15 +14,15 @@ from shoal.proc import signals
 
 SUBCOMMANDS = {
     "plan": ("shoal.launch.plan", "assign slots from initial positions (no swarm needed)"),
-    "run": ("shoal.launch.run", "launch a swarm: router, world, one process per vehicle"),
-    "auth": ("shoal.launch.auth", "write credentials (and a TLS CA) for processes started by hand"),
-    "report": ("shoal.launch.report", "re-render pictures and tables from a run directory"),
+    "run": ("shoal.launch.cli.run", "launch a swarm: router, world, one process per vehicle"),
+    "auth": ("shoal.launch.processes.auth", "write credentials (and a TLS CA) for processes started by hand"),
+    "report": ("shoal.launch.analysis.report", "re-render pictures and tables from a run directory"),
     "view": ("shoal.launch.view.replay", "replay a run directory's run.mcap in the browser"),
-    "sweep": ("shoal.launch.sweep", "a grid of runs (sizes, seeds, controllers, assignments)"),
+    "sweep": ("shoal.launch.experiments.sweep", "a grid of runs (sizes, seeds, controllers, assignments)"),
     "router": ("shoal.world.router", "the zenoh router process (access control, no logic)"),
     "world": ("shoal.world.process", "the world process (physics, sensors, channel)"),
     "agent": ("shoal.agents.process", "one vehicle process"),
-    "fuzz": ("shoal.launch.fuzz", "a run while random/mutated payloads flood every vehicle key"),
+    "fuzz": ("shoal.launch.experiments.fuzz", "a run while random/mutated payloads flood every vehicle key"),
 }
 
 
@@ -68,5 +68,3 @@ def main(argv: list[str] | None = None) -> int:
             signals.ignore_late_signals()
 
 
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,7 +1,7 @@
 """``shoal report DIR``: re-render ``trajectories.png`` and the Table-1 table of a run.
 
 Reads ``DIR/summary.json`` and, when present, ``DIR/run.mcap`` (replayed into a
-:class:`~shoal.launch.state.RunState` for the actual paths and phase timelines), without
+:class:`~shoal.launch.analysis.state.RunState` for the actual paths and phase timelines), without
 rerunning anything.  The picture is the paper's Fig. 6 view: initial points (red), obstacles
 (blue), destinations (black rings, the leader's ring holding a red point), the straight
 TOLC legs start -> slot (red lines), the actual truth paths (grey), their ADWCC / consensus
@@ -16,8 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import recorder
-from .state import RunState
+from shoal import exitcodes
+from shoal.launch.analysis import recorder
+from shoal.launch.analysis.state import RunState
 
 LOOP_PHASES = ("adwcc", "consensus")
 
@@ -193,7 +194,7 @@ def render_dir(directory: Path, video: bool = False) -> tuple[dict, RunState | N
         state = replay(mcap_path, summary.get("run", ""), len(summary.get("vehicles", [])))
     render_trajectories(summary, state, directory / "trajectories.png")
     if video and state is not None:
-        from . import video as vid
+        from shoal.launch.analysis import video as vid
 
         vid.write(directory / "replay.mp4", summary, state)
     return summary, state
@@ -208,16 +209,17 @@ def add_arguments(p) -> None:
 
 def render_sweep(directory: Path) -> int:
     """A sweep directory (holds results.csv): re-render its figures, print its table."""
-    from . import plots, results, sweep
+    from shoal.launch.analysis import plots, results
+    from shoal.launch.experiments import sweep
 
     try:
         made = plots.render(directory)
     except (ValueError, KeyError, OSError) as e:
         print(f"error: cannot render {directory}: {e}", file=sys.stderr)
-        return 1
+        return exitcodes.FAIL
     print(sweep.summarise(results.read(directory / "results.csv")))
     print(f"wrote {len(made)} figures in {directory / 'plots'}")
-    return 0
+    return exitcodes.OK
 
 
 def main(args) -> int:
@@ -227,12 +229,12 @@ def main(args) -> int:
     if not (directory / "summary.json").is_file():
         print(f"error: {directory} has no summary.json (not a run directory) and no "
               f"results.csv (not a sweep directory)", file=sys.stderr)
-        return 2
+        return exitcodes.INPUT
     try:
         summary, _ = render_dir(directory, video=args.video)
     except (ValueError, KeyError, OSError) as e:
         print(f"error: cannot render {directory}: {e}", file=sys.stderr)
-        return 1
+        return exitcodes.FAIL
     print(table(summary))
     print(f"wrote {directory / 'trajectories.png'}")
-    return 0
+    return exitcodes.OK

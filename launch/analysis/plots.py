@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import results
+from shoal.launch.analysis import results
 
 PAPER_D, PAPER_PHI = 0.25, 0.40
 

@@ -32,7 +32,7 @@ from types import SimpleNamespace
 import msgspec
 import numpy as np
 
-from shoal import keys, wire, zconf
+from shoal import exitcodes, keys, wire, zconf
 from shoal.vehicle import acoustic as ac
 
 RELAY_EVERY_S = 5.0
@@ -152,6 +152,7 @@ class Fuzzer:
 
     def _open(self, launch) -> None:
         import zenoh
+
         from shoal.world import acl
 
         creds = acl.read_auth_dir(launch.out / "auth") if launch.acl else None
@@ -232,8 +233,8 @@ class Fuzzer:
 # ------------------------------------------------------------------ verification
 def verify(out: Path, fz: Fuzzer, state_drops: Counter) -> dict:
     """Compare what was sent with what every receiver counted (module docstring)."""
-    from . import summary as sm
-    from .safety import read_bus
+    from shoal.launch.analysis import summary as sm
+    from shoal.launch.analysis.safety import read_bus
 
     world = json.loads((out / "world.json").read_text())
     summary = sm.read(out / "summary.json")
@@ -275,9 +276,9 @@ def verify(out: Path, fz: Fuzzer, state_drops: Counter) -> dict:
 
 # ------------------------------------------------------------------ the command
 def add_arguments(p) -> None:
-    from . import run
+    from shoal.launch.cli import run as run_cmd
 
-    run.add_arguments(p)
+    run_cmd.add_arguments(p)
     p.add_argument("--messages", type=int, default=100_000, help="payloads to send")
     p.add_argument("--fuzz-seed", type=int, default=0, help="seed of the fuzzer")
     p.add_argument("--fuzz-start", type=float, default=5.0, metavar="S",
@@ -290,36 +291,37 @@ def main(args) -> int:
     import sys
 
     from shoal import scenario as sc
+    from shoal.launch.inputs import faults, scenarios
+    from shoal.launch.processes import execute as launcher
+    from shoal.launch.processes import specs
     from shoal.spawn import SpawnError
-
-    from . import faults, run, scenarios
 
     if args.messages < 1 or args.fuzz_rate <= 0:
         print("error: --messages and --fuzz-rate must be positive", file=sys.stderr)
-        return run.EXIT_INPUT
+        return exitcodes.INPUT
     if args.inproc or args.dry_run:
         print("error: shoal fuzz needs the real bus (no --inproc / --dry-run)",
               file=sys.stderr)
-        return run.EXIT_INPUT
+        return exitcodes.INPUT
     if getattr(args, "view", False) or getattr(args, "view_port", None) is not None:
         print("error: --view is not supported by shoal fuzz (watch the run's record "
               "afterwards with shoal view DIR)", file=sys.stderr)
-        return run.EXIT_INPUT
+        return exitcodes.INPUT
     try:
         s, _ = scenarios.load(args.scenario, args.set, args.seed, args.rtf)
         s = faults.with_cli_faults(s, args.fault or [])
         scenarios.check_spawn(s)
     except (sc.ScenarioError, SpawnError, faults.FaultSpecError) as e:
         print(f"error: {e}", file=sys.stderr)
-        return run.EXIT_INPUT
-    out = Path(args.out) if args.out else Path("runs") / f"fuzz-{run.run_name(s)}"
+        return exitcodes.INPUT
+    out = Path(args.out) if args.out else Path("runs") / f"fuzz-{specs.run_name(s)}"
     fz = Fuzzer(args.messages, args.fuzz_seed, args.fuzz_start, args.fuzz_rate)
     launches = []
-    code = run.execute(args, s, out, hooks=[fz], holds=[fz.holds], on_launch=launches.append)
+    code = launcher.execute(args, s, out, hooks=[fz], holds=[fz.holds], on_launch=launches.append)
     fz.close()
     if not (out / "world.json").exists() or not (out / "summary.json").exists():
         print("error: the run left no world.json / summary.json", file=sys.stderr)
-        return run.EXIT_FAIL
+        return exitcodes.FAIL
     result = verify(out, fz, launches[0].state.dropped if launches else Counter())
     result["run_exit_code"] = code
     (out / "fuzz.json").write_text(json.dumps(result, indent=1) + "\n")
@@ -327,4 +329,4 @@ def main(args) -> int:
           f"expected drops {result['expected']}")
     for name, ok in result["checks"].items():
         print(f"  {'ok  ' if ok else 'FAIL'} {name}")
-    return run.EXIT_OK if result["ok"] and code == run.EXIT_OK else run.EXIT_FAIL
+    return exitcodes.OK if result["ok"] and code == exitcodes.OK else exitcodes.FAIL

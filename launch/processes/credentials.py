@@ -4,7 +4,7 @@
 holds the router's dictionary ``users.txt``, one ``<user>.password`` file per process
 (``--password-file``: no password on any command line or in any environment, where other
 local users could read it), and with ``--tls`` the run's CA certificate ``ca.crt`` and the
-router's ``router.crt`` / ``router.key`` (:mod:`shoal.launch.tls`; the CA's key is never
+router's ``router.crt`` / ``router.key`` (:mod:`shoal.launch.processes.tls`; the CA's key is never
 written).  The launcher's own session gets its password from memory.  :func:`remove`
 deletes the directory once every child has stopped (``--keep-auth`` keeps it); the run's
 other files keep their usual modes.
@@ -37,7 +37,7 @@ def prepare(out: Path, run: str, count: int, tls: bool) -> dict[str, str]:
     creds = acl.make_credentials(count)
     acl.write_auth_dir(d, creds)
     if tls:
-        from . import tls as tls_files
+        from shoal.launch.processes import tls as tls_files
 
         tls_files.write_tls(d, run)
     return creds
