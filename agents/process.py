@@ -13,7 +13,7 @@
 * Reaction lag: wall milliseconds from a Step's arrival to its Ack; each Status carries
   the largest lag since the previous Status.
 * SIGTERM / SIGINT: publish a last Status, close the session (bounded), exit 0.  The router cannot be
-  reached: a clear message on stderr, exit 3.  Bad arguments or scenario: exit 2.
+  reached: a clear message on stderr, exit 4 (``exitcodes.NO_BUS``).  Bad arguments or scenario: exit 2.
 """
 
 from __future__ import annotations

@@ -273,8 +273,10 @@ def _prefix_reaches(s, g, eps, limit: int, budget: int = PREFIX_BUDGET) -> bool:
     checks), cross ``limit`` times already?  Where crossings are dense (long TOLC legs
     at 10^5 vehicles) this answers in a fraction of a second, before the grid is built."""
     n, found, done, i = len(s), 0, 0, 0
+    chunk = PREFIX_CHUNK // 16  # grows: a dense plan reaches ``limit`` in the first rows
     while i < n - 1 and done < budget:
-        rows = max(1, min(n - 1 - i, PREFIX_CHUNK // max(1, n - i)))
+        rows = max(1, min(n - 1 - i, chunk // max(1, n - i)))
+        chunk = min(2 * chunk, PREFIX_CHUNK)
         a = np.repeat(np.arange(i, i + rows), [n - 1 - k for k in range(i, i + rows)])
         b = np.concatenate([np.arange(k + 1, n) for k in range(i, i + rows)])
         found += int(np.count_nonzero(legs_cross(s[a], g[a], s[b], g[b], eps)))

@@ -368,3 +368,15 @@ def test_a_crossing_count_with_a_limit_is_the_exact_count_capped_at_it(seed):
         full = count_crossings(s, g)
         for limit in (1, max(1, full // 2), full, full + 1, 10**9):
             assert count_crossings(s, g, limit=limit) == min(full, limit)
+
+
+@settings(FAST, max_examples=40)
+@given(seed=SEEDS, n=st.integers(2, 120), length=st.floats(0.5, 8.0), limit=st.integers(1, 60))
+def test_a_limited_count_is_the_exact_count_capped_at_the_limit(seed, n, length, limit):
+    """``shoal plan --crossings-limit K``: min(exact, K) - whichever path answers (the
+    prefix scan for dense crossings, the grid otherwise), so ``crossings_exact`` (count < K)
+    is true exactly when the count is the brute-force one."""
+    rng = np.random.default_rng(seed)
+    s = rng.uniform(0, 10, (n, 2))
+    g = s + rng.normal(0, length, (n, 2))
+    assert count_crossings(s, g, limit=limit) == min(oracle_count(s, g), limit)
