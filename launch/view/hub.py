@@ -30,7 +30,7 @@ from shoal import scenario as sc
 from shoal import wire
 from shoal.launch.analysis.state import RunState
 
-#: RGB per phase: the colours of replay.mp4 (launch/video.py), shared with the page
+#: RGB per phase: the colours of replay.mp4 (launch/analysis/video.py), shared with the page
 PHASE_RGB = {"scan": (0, 120, 200), "share": (200, 0, 200), "plan": (255, 160, 0),
              "transit": (220, 40, 40), "adwcc": (0, 170, 0), "consensus": (0, 150, 90),
              "arrived": (30, 30, 30), "rejoin": (140, 90, 30), "lost": (150, 150, 150)}

@@ -1,5 +1,5 @@
 """The launcher's end-of-record barrier: after the world exits, it drains until every Rx
-the world's report says it published is in the record (launch/run.py
+the world's report says it published is in the record (launch/processes/execute.py
 ``Launch._drain_world_tail``), and says so when they never come."""
 
 import json

@@ -1,4 +1,4 @@
-"""The in-process runner (launch/inproc.py): determinism, outputs, exit codes, faults."""
+"""The in-process runner (launch/inproc/runner.py): determinism, outputs, exit codes, faults."""
 
 import json
 from argparse import Namespace

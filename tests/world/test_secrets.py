@@ -1,5 +1,5 @@
 """Credentials at rest: the auth directory's modes, password files, certificates, bad input
-(world/acl.py, src/shoal/secret_io.py, launch/tls.py, launch/credentials.py)."""
+(world/acl.py, src/shoal/secret_io.py, launch/processes/tls.py, launch/processes/credentials.py)."""
 
 import argparse
 import os

@@ -1,5 +1,5 @@
 """Encrypted, authenticated links: ``shoal router --tls`` with a per-run CA, clients that check
-the router's certificate, usrpwd on top (world/router.py, launch/tls.py, src/shoal/zconf.py).
+the router's certificate, usrpwd on top (world/router.py, launch/processes/tls.py, src/shoal/zconf.py).
 
 Real router processes on free loopback ports; the wire test reads loopback packets with an
 AF_PACKET socket (root only, skipped otherwise)."""
