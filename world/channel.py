@@ -37,7 +37,6 @@ from __future__ import annotations
 
 import heapq
 import itertools
-from array import array
 from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
@@ -46,6 +45,8 @@ from shoal.ids import BROADCAST, VehicleId
 from shoal.rng import stream
 from shoal.scenario import Channel
 
+from .fates import DELIVERED, FateTable
+from .impairments import BURST_KINDS, Impairments
 from .medium import Medium
 from .packets import (
     _EMPTY_F,
@@ -62,13 +63,11 @@ from .packets import (
 
 __all__ = ["AcousticChannel", "Arrivals", "Delivery", "Fate", "BURST_KINDS", "REASONS"]
 
-BURST_KINDS = ("loss", "delay", "duplicate", "reorder")
 #: reasons the channel itself produces (``reject`` may add others, e.g. "malformed")
 REASONS = ("range", "partition", "loss", "queue_full", "oversize", "invalid", "absent",
            "in_flight", "half_duplex", "collision")
 #: CSMA backoff window after a sensed carrier, as a fraction of one maximum-size airtime
 CSMA_BACKOFF = 0.25
-_DELIVERED = "delivered"
 
 class AcousticChannel:
     """The shared acoustic medium of one run (see the module docstring for the model)."""
@@ -92,8 +91,8 @@ class AcousticChannel:
         #: (next arrival t, its seq, block number, block)
         self._arrivals: list[tuple[float, int, int, _Block]] = []
         self._nblocks = 0
-        self._partition: tuple[dict[int, int], int, bool, float] | None = None
-        self._bursts: dict[str, tuple[float, float]] = {}
+        #: partitions and bursts (the world's channel faults)
+        self.impair = Impairments(self._idset)
         self.packets_sent = 0
         self.packets_delivered = 0
         self.dropped: dict[str, int] = {}
@@ -101,11 +100,8 @@ class AcousticChannel:
         self.bytes_sent = 0
         self.duplicates = 0
         self._in_flight = 0
-        # per-packet fates, columnar (a long run has millions of packets)
-        self._f_pid, self._f_src, self._f_dst = array("q"), array("q"), array("q")
-        self._f_t, self._f_code = array("d"), array("h")
-        self._codes: dict[str, int] = {_DELIVERED: 0}
-        self._names: list[str] = [_DELIVERED]
+        #: per-packet fates, columnar (a long run has millions of packets)
+        self.fate_table = FateTable()
         #: the shared medium (None: every modem has the water to itself)
         self.medium = Medium(cfg, self.ids) if cfg.collisions != "none" else None
         self._polled = 0.0  # the last poll's time (what the medium may forget)
@@ -181,34 +177,20 @@ class AcousticChannel:
         if n_first:
             self.packets_delivered += n_first
             self._in_flight -= n_first
-            self._fates(cols.pid[first], cols.src[first], cols.dst[first], cols.t[first], 0)
+            self.fate_table.append(cols.pid[first], cols.src[first], cols.dst[first],
+                                   cols.t[first], 0)
         return cols
 
     def set_partition(self, groups: Iterable[Iterable[int]], one_way: bool, until: float) -> None:
-        """Cut links between groups until sim time ``until`` (transmissions starting before).
-
-        Vehicles in no group form an implicit last group.  Symmetric: a link is cut when its
-        ends are in different groups.  One-way: only from an earlier group to a later one
-        (``[[1, 2], [3]]``: 1 and 2 cannot reach 3, 3 still reaches 1 and 2).
-        """
-        member: dict[int, int] = {}
-        groups = [list(g) for g in groups]
-        for gi, g in enumerate(groups):
-            for v in g:
-                if int(v) not in self._idset or int(v) in member:
-                    raise ValueError(f"partition group names vehicle {v} twice or unknown")
-                member[int(v)] = gi
-        self._partition = (member, len(groups), bool(one_way), float(until))
+        """Cut links between groups until ``until`` (:meth:`Impairments.set_partition`)."""
+        self.impair.set_partition(groups, one_way, until)
 
     def clear_partition(self) -> None:
-        self._partition = None
+        self.impair.clear_partition()
 
     def set_burst(self, kind: str, value: float, until: float) -> None:
-        """Until ``until``: add ``value`` to the loss / duplicate / reorder probability, or
-        ``value`` seconds to every delay ("delay").  A new burst of a kind replaces the old."""
-        if kind not in BURST_KINDS:
-            raise ValueError(f"unknown burst kind {kind!r}; one of {BURST_KINDS}")
-        self._bursts[kind] = (float(value), float(until))
+        """A loss / delay / duplicate / reorder burst until ``until`` (:class:`Impairments`)."""
+        self.impair.set_burst(kind, value, until)
 
     def queued(self, src: VehicleId) -> int:
         """Transmissions of ``src`` waiting behind the one on the air."""
@@ -230,8 +212,8 @@ class AcousticChannel:
             if n:
                 self._in_flight -= n
                 self.dropped["in_flight"] = self.dropped.get("in_flight", 0) + n
-                self._fates(cols.pid[first], cols.src[first], cols.dst[first],
-                            np.full(n, self._now), self._code("in_flight"))
+                self.fate_table.append(cols.pid[first], cols.src[first], cols.dst[first],
+                                       np.full(n, self._now), self.fate_table.code("in_flight"))
         self._arrivals.clear()
 
     def accounting(self) -> dict:
@@ -251,20 +233,12 @@ class AcousticChannel:
     def fates(self) -> list[Fate]:
         """Every decided packet, in the order decided (built on demand: use
         :meth:`fate_arrays` for large runs)."""
-        names = self._names
-        return [Fate(p, s, d, t, None if c == 0 else names[c]) for p, s, d, t, c in
-                zip(self._f_pid, self._f_src, self._f_dst, self._f_t, self._f_code,
-                    strict=True)]
+        return self.fate_table.fates()
 
     def fate_arrays(self) -> dict[str, np.ndarray]:
         """Fates as numpy columns: pid, src, dst, t, code; ``reasons[code]`` names a code
         (0 = delivered)."""
-        return {"pid": np.frombuffer(self._f_pid, dtype=np.int64).copy(),
-                "src": np.array(self._f_src, dtype=np.int64),
-                "dst": np.array(self._f_dst, dtype=np.int64),
-                "t": np.frombuffer(self._f_t, dtype=np.float64).copy(),
-                "code": np.array(self._f_code, dtype=np.int16),
-                "reasons": np.array(self._names, dtype=object)}
+        return self.fate_table.arrays()
 
     # ------------------------------------------------------------------ internals
     def _broadcast_receivers(self, src: VehicleId) -> tuple[VehicleId, ...]:
@@ -317,18 +291,6 @@ class AcousticChannel:
         heapq.heapify(self._starts)
         return True
 
-    def _active(self, kind: str, t: float) -> float:
-        b = self._bursts.get(kind)
-        return b[0] if b is not None and t < b[1] else 0.0
-
-    def _cut(self, src: int, rx: np.ndarray, t: float) -> np.ndarray:
-        if self._partition is None or t >= self._partition[3]:
-            return np.zeros(len(rx), dtype=bool)
-        member, rest, one_way, _ = self._partition
-        gs = member.get(src, rest)
-        gd = np.array([member.get(int(r), rest) for r in rx])
-        return gs < gd if one_way else gs != gd
-
     def _start(self, tx: _Tx, positions) -> None:
         """Decide the fate of every packet of ``tx`` as it goes on the air (vectorised)."""
         cfg, t0 = self.cfg, tx.start
@@ -342,22 +304,22 @@ class AcousticChannel:
             absent[:] = True
         d = np.hypot(*(xy - (np.asarray(p0, dtype=float) if p0 is not None else np.nan)).T)
         u = self.rng.random((5, n))  # loss, duplicate, reorder?, reorder delay, dup delay
-        p_loss = np.clip(cfg.loss + cfg.loss_per_100m * d / 100.0 + self._active("loss", t0),
+        p_loss = np.clip(cfg.loss + cfg.loss_per_100m * d / 100.0 + self.impair.active("loss", t0),
                          0.0, 1.0)
-        reason = np.full(n, _DELIVERED, dtype=object)
+        reason = np.full(n, DELIVERED, dtype=object)
         reason[u[0] < p_loss] = "loss"
-        reason[self._cut(int(tx.src), rx, t0)] = "partition"
+        reason[self.impair.cut(int(tx.src), rx, t0)] = "partition"
         reason[d > cfg.range_m] = "range"
         reason[absent] = "absent"
-        ok = reason == _DELIVERED
+        ok = reason == DELIVERED
         for why in ("range", "partition", "loss", "absent"):
             sel = reason == why
             if sel.any():
                 self._in_flight -= int(sel.sum())
                 self._record(tx.pid, tx.src, tuple(rx[sel]), t0, why)
-        reorder_p = min(1.0, cfg.reorder_p + self._active("reorder", t0))
-        dup_p = min(1.0, cfg.duplicate_p + self._active("duplicate", t0))
-        arrive = (t0 + tx.airtime + d / cfg.sound_speed_mps + self._active("delay", t0)
+        reorder_p = min(1.0, cfg.reorder_p + self.impair.active("reorder", t0))
+        dup_p = min(1.0, cfg.duplicate_p + self.impair.active("duplicate", t0))
+        arrive = (t0 + tx.airtime + d / cfg.sound_speed_mps + self.impair.active("delay", t0)
                   + np.where(u[2] < reorder_p, u[3] * cfg.reorder_delay_s, 0.0))
         if self.medium is not None:
             self.medium.transmit(tx.src, t0, t0 + tx.airtime)
@@ -393,8 +355,8 @@ class AcousticChannel:
         xy, absent = _positions_of(positions, others)
         d = np.hypot(*(xy - np.asarray(p0, dtype=float)).T)
         rx = np.array(others, dtype=np.int64)
-        on = ~absent & (d <= self.cfg.range_m) & ~self._cut(int(tx.src), rx, tx.start)
-        t = tx.start + d[on] / self.cfg.sound_speed_mps + self._active("delay", tx.start)
+        on = ~absent & (d <= self.cfg.range_m) & ~self.impair.cut(int(tx.src), rx, tx.start)
+        t = tx.start + d[on] / self.cfg.sound_speed_mps + self.impair.active("delay", tx.start)
         self.medium.energy(int(tx.pid), rx[on], t, t + tx.airtime, d[on])
 
     def _judge(self, cols: Arrivals) -> Arrivals:
@@ -427,26 +389,5 @@ class AcousticChannel:
     def _record(self, pid: int, src: int, dsts, t: float, reason: str) -> None:
         self.dropped[reason] = self.dropped.get(reason, 0) + len(dsts)
         n = len(dsts)
-        self._fates([pid] * n, [int(src)] * n, [int(d) for d in dsts], [t] * n,
-                    self._code(reason))
-
-    def _code(self, reason: str) -> int:
-        code = self._codes.get(reason)
-        if code is None:
-            code = self._codes[reason] = len(self._names)
-            self._names.append(reason)
-        return code
-
-    def _fates(self, pids, srcs, dsts, ts, code: int) -> None:
-        """Append decided packets to the columnar fate table (lists or numpy columns)."""
-        if isinstance(pids, np.ndarray):
-            self._f_pid.frombytes(pids.astype(np.int64).tobytes())
-            self._f_src.frombytes(np.asarray(srcs, dtype=np.int64).tobytes())
-            self._f_dst.frombytes(np.asarray(dsts, dtype=np.int64).tobytes())
-            self._f_t.frombytes(np.asarray(ts, dtype=np.float64).tobytes())
-        else:
-            self._f_pid.extend(pids)
-            self._f_src.extend(srcs)
-            self._f_dst.extend(dsts)
-            self._f_t.extend(ts)
-        self._f_code.extend([code] * len(pids))
+        self.fate_table.append([pid] * n, [int(src)] * n, [int(d) for d in dsts], [t] * n,
+                               self.fate_table.code(reason))

@@ -11,41 +11,17 @@ from __future__ import annotations
 
 import sys
 import time
-from collections import defaultdict
 
 import msgspec
 
 from shoal import formation, keys, wire
 from shoal import scenario as sc
 from shoal.world import barrier
+from shoal.world.pacing import Limits, Pacer
+from shoal.world.tally import Tally
 
 #: world messages the recorder may be behind before the world waits for it
 RECORD_WINDOW = 50_000
-
-
-# ------------------------------------------------------------------ pacing
-class Pacer:
-    """Sleep until ``wall - wall0 >= t_sim / rtf`` (``rtf`` a cap; ``inf``: never sleep);
-    report the achieved real-time factor."""
-
-    def __init__(self, rtf: float, clock=time.monotonic, sleep=time.sleep):
-        self.rtf, self.clock, self.sleep = rtf, clock, sleep
-        self.wall0 = clock()
-
-    def elapsed(self) -> float:
-        return self.clock() - self.wall0
-
-    def wait(self, t_sim: float) -> float:
-        """Sleep while ahead of the cap; the seconds slept."""
-        ahead = t_sim / self.rtf - self.elapsed()
-        if ahead > 0:
-            self.sleep(ahead)
-            return ahead
-        return 0.0
-
-    def achieved(self, t_sim: float) -> float:
-        wall = self.elapsed()
-        return t_sim / wall if wall > 0 else 0.0
 
 
 class Loop:
@@ -70,25 +46,19 @@ class Loop:
         self.paused_until: dict[int, float] = {}
         self.restarting: dict[int, bool] = {}  # vid -> its old token has gone
         self.limits = Limits()
-        self.stalled: list[dict] = []
-        self.foreign: dict[str, int] = defaultdict(int)
+        self.n = Tally()  # the loop's own counters for world.json
         self.recorded: int | None = None  # world messages the recorder has (None: none)
-        self.drops: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
-        self.received: dict[str, int] = defaultdict(int)
-        self.appeared: list[dict] = []
-        self.vanished: list[dict] = []
-        self.faults: list[dict] = []
         self.started = self.stopped = False
         self.stop_reason = ""
 
     # -- inbound
     def handle_controls(self) -> None:
         for data in self.bus.controls():
-            self.received["ctl"] += 1
+            self.n.received["ctl"] += 1
             try:
                 ctl = wire.decode(data, wire.Ctl)
             except wire.WireError as e:
-                self.drops["ctl"][e.reason] += 1
+                self.n.drops["ctl"][e.reason] += 1
                 continue
             if ctl.cmd == "start":
                 self.started = True
@@ -103,22 +73,22 @@ class Loop:
                 raise ValueError("Ctl fault without a fault table")
             self.world.apply_fault(fault)
         except Exception as e:  # a bad fault from the bus must not kill the world
-            self.drops["ctl"]["bad_fault"] += 1
+            self.n.drops["ctl"]["bad_fault"] += 1
             print(f"shoal world: fault {fault!r} refused: {e}", file=sys.stderr)
             return
-        self.faults.append({"t": float(self.world.t), **fault})
+        self.n.faults.append({"t": float(self.world.t), **fault})
 
     def handle_inbound(self, timeout: float = 0.0) -> int:
         """Hand what arrived to the barrier (or, before the clock runs, nowhere)."""
         got = self.bus.inbound(timeout)
         for kind, key, data in got:
-            self.received[kind] += 1
+            self.n.received[kind] += 1
             if kind == "rec":
                 self._recorded(data)
                 continue
             parsed = keys.parse_sync(key) if kind == keys.SYNC_KIND_OUT else keys.parse_agent(key)
             if parsed is None or parsed[1] != kind:
-                self.drops[kind]["bad_key"] += 1
+                self.n.drops[kind]["bad_key"] += 1
                 continue
             if kind == keys.SYNC_KIND_OUT:
                 self._ack(parsed[0], data)
@@ -141,7 +111,7 @@ class Loop:
             self.world.handle(vid, kind, data)
             peer.taken(kind)
         elif not self.barrier.expects(vid, kind, msg.seq):
-            self.foreign[kind] += 1  # not its vehicle's process (a fuzzer, a replay)
+            self.n.foreign[kind] += 1  # not its vehicle's process (a fuzzer, a replay)
             self.world.handle(vid, kind, data)
         else:
             self.barrier.output(vid, kind, data)
@@ -150,10 +120,10 @@ class Loop:
         try:
             ack = wire.decode_from(data, wire.Ack, vid)
         except wire.WireError as e:
-            self.drops["ack"][e.reason] += 1
+            self.n.drops["ack"][e.reason] += 1
             return
         if vid not in self.barrier.peers:
-            self.drops["ack"]["invalid"] += 1
+            self.n.drops["ack"]["invalid"] += 1
             return
         for st in self.barrier.ack(vid, ack, self.world.steps):
             self.bus.publish(keys.sync(self.run, vid, keys.SYNC_KIND_IN), st, sync=True)
@@ -162,12 +132,12 @@ class Loop:
         try:
             self.recorded = wire.decode(data, wire.Recorded).world_msgs
         except wire.WireError as e:
-            self.drops["rec"][e.reason] += 1
+            self.n.drops["rec"][e.reason] += 1
 
     def handle_liveliness(self) -> None:
         for vid, alive in self.bus.liveliness():
             rec = {"vehicle": vid, "t": float(self.world.t)}
-            (self.appeared if alive else self.vanished).append(rec)
+            (self.n.appeared if alive else self.n.vanished).append(rec)
             peer = self.barrier.peers.get(vid)
             if peer is None:
                 continue
@@ -219,7 +189,7 @@ class Loop:
             elif f.kind == "pause":
                 self.barrier.set_state(vid, barrier.PAUSED)
                 self.paused_until[vid] = t + float(f.duration_s or 0.0)
-            self.faults.append({"t": t, "kind": f.kind, "vehicle": vid, "source": "world"})
+            self.n.faults.append({"t": t, "kind": f.kind, "vehicle": vid, "source": "world"})
             self.event("fault", {"kind": f.kind, "vehicle": vid, "source": "world"})
         return not self.restarting
 
@@ -239,10 +209,7 @@ class Loop:
         p.waited += waited
         if p.waited <= self.scenario.run.stall_grace_s:
             return
-        self.stalled.append({"vehicle": vid, "t": float(self.world.t), "waited_s": p.waited})
-        self.event("stalled", {"vehicle": vid, "waited_s": round(p.waited, 3)})
-        print(f"shoal world: vehicle {vid} stalled (waited {p.waited:.1f} s of wall time for "
-              f"it at t={self.world.t:.2f}); going on without it", file=sys.stderr, flush=True)
+        self._stalled(vid, p.waited, "waited for it")
         p.waited = 0.0
         if vid in self.restarting:
             del self.restarting[vid]
@@ -293,15 +260,17 @@ class Loop:
             p.waited = getattr(p, "waited", 0.0) + waited
             if p.waited > grace:
                 self.barrier.set_state(vid, barrier.STALLED)
-                self.stalled.append({"vehicle": vid, "t": float(self.world.t),
-                                     "waited_s": p.waited})
-                self.event("stalled", {"vehicle": vid, "waited_s": round(p.waited, 3)})
-                print(f"shoal world: vehicle {vid} stalled (no answer for {p.waited:.1f} s "
-                      f"of wall time at t={self.world.t:.2f}); going on without it",
-                      file=sys.stderr, flush=True)
+                self._stalled(vid, p.waited, "no answer")
         for p in self.barrier.peers.values():
             if p.vid not in who:
                 p.waited = 0.0
+
+    def _stalled(self, vid: int, waited: float, why: str) -> None:
+        """Vehicle ``vid`` is no longer waited for: in world.json, an Event, a stderr line."""
+        self.n.stalled.append({"vehicle": vid, "t": float(self.world.t), "waited_s": waited})
+        self.event("stalled", {"vehicle": vid, "waited_s": round(waited, 3)})
+        print(f"shoal world: vehicle {vid} stalled ({why}: {waited:.1f} s of wall time at "
+              f"t={self.world.t:.2f}); going on without it", file=sys.stderr, flush=True)
 
     def apply_due(self) -> None:
         """The vehicles' outputs that take effect at this state, in (id, order) order."""
@@ -312,7 +281,7 @@ class Loop:
             try:
                 self.world.handle(vid, kind, data)
             except Exception as e:  # World.handle promises not to raise; never die of input
-                self.drops[kind]["error"] += 1
+                self.n.drops[kind]["error"] += 1
                 print(f"shoal world: {kind} from vehicle {vid} raised {e!r}", file=sys.stderr)
 
     def complete(self) -> bool:
@@ -407,61 +376,20 @@ class Loop:
         if callable(finish):
             finish()
         rep = dict(self.world.report())
-        drops = {k: dict(v) for k, v in (rep.get("drops") or {}).items()}
-        for kind, reasons in self.drops.items():
-            for reason, n in reasons.items():
-                drops.setdefault(kind, {})
-                drops[kind][reason] = drops[kind].get(reason, 0) + n
-        rep["drops"] = drops
+        rep["drops"] = self.n.merged_drops(rep.get("drops"))
         wall = self.pacer.elapsed() if self.pacer else 0.0
         rep.update({
             "run": self.run, "sim_s": float(self.world.t), "steps": int(self.world.steps),
             "wall_s": wall, "rtf_target": self.scenario.run.rtf,
             "rtf_achieved": self.pacer.achieved(self.world.t) if self.pacer else 0.0,
             "stop_reason": self.stop_reason,
-            "bus": {"received": dict(self.received), "published": self.bus.published,
+            "bus": {"received": dict(self.n.received), "published": self.bus.published,
                     "sync_published": self.bus.sync_published},
-            "liveliness": {"appeared": self.appeared, "vanished": self.vanished},
-            "ctl_faults": self.faults,
+            "liveliness": {"appeared": self.n.appeared, "vanished": self.n.vanished},
+            "ctl_faults": self.n.faults,
             "sync": {"limits_s": self.limits.totals(), "limited_by": self.limits.top(),
-                     "stalled": self.stalled, "ignored": self.barrier.ignored,
-                     "foreign": dict(self.foreign),
+                     "stalled": self.n.stalled, "ignored": self.barrier.ignored,
+                     "foreign": dict(self.n.foreign),
                      "reaction_steps": self.barrier.r},
         })
         return rep
-
-
-class Limits:
-    """Wall seconds charged to what held the world back: "world" (stepping and publishing),
-    "rtf cap" (sleeping to the cap), "vehicle N", "recorder"; :meth:`current` is the top
-    one over the last second, for the Clock."""
-
-    def __init__(self, window_s: float = 1.0):
-        self.total: dict[str, float] = defaultdict(float)
-        self.recent: dict[str, float] = defaultdict(float)
-        self.window_s, self._acc, self._current = window_s, 0.0, ""
-
-    def charge(self, who: str, seconds: float) -> None:
-        if seconds <= 0:
-            return
-        self.total[who] += seconds
-        self.recent[who] += seconds
-        self._acc += seconds
-        if self._acc >= self.window_s:
-            self._current = max(self.recent, key=self.recent.get)
-            self.recent.clear()
-            self._acc = 0.0
-
-    def current(self) -> str:
-        return self._current or (max(self.recent, key=self.recent.get) if self.recent else "")
-
-    def totals(self) -> dict[str, float]:
-        return {k: round(v, 4) for k, v in sorted(self.total.items(), key=lambda kv: -kv[1])}
-
-    def top(self) -> str:
-        vehicles = sum(v for k, v in self.total.items() if k.startswith("vehicle"))
-        groups = {"world": self.total.get("world", 0.0), "rtf cap": self.total.get("rtf cap", 0.0),
-                  "recorder": self.total.get("recorder", 0.0), "vehicles": vehicles}
-        return max(groups, key=groups.get) if any(groups.values()) else ""
-
-

@@ -44,10 +44,6 @@ CT_HULL, CT_STATIC = 1, 2
 STATIC = -1
 
 
-def _rot(angle: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    return np.cos(angle), np.sin(angle)
-
-
 class Physics:
     """The pymunk space of one world.  Hull index k is vehicle ``ids[k]``."""
 
@@ -67,36 +63,14 @@ class Physics:
         self.substeps = max(1, math.ceil(self.dt / MAX_SUBSTEP - 1e-9))
         self.space = pymunk.Space()
         self.space.iterations = 10
-        self.bodies: list[pymunk.Body] = []
-        self.shapes: list[pymunk.Shape] = []
-        for k, p in enumerate(poses):
-            body = pymunk.Body(v.mass_kg, math.inf)
-            body.position = (p.x, p.y)
-            body.angle = math.radians(p.heading_deg)
-            box = pymunk.Poly.create_box(body, (v.length_m, v.width_m))
-            box.collision_type = CT_HULL
-            box.friction, box.elasticity = 0.3, 0.1
-            box.filter = pymunk.ShapeFilter(group=k + 1, categories=CAT_HULL)
-            self.space.add(body, box)
-            self.bodies.append(body)
-            self.shapes.append(box)
+        self.bodies, self.shapes = self._add_hulls(v, poses)
         self._body_index = {b.id: k for k, b in enumerate(self.bodies)}
         self.rocks = self._add_obstacles(s)
         self.walls = self._add_arena(s.world.arena)
         self._buf, self._arb_buf = pb.Buffer(), pb.Buffer()
         self._rec: np.ndarray | None = None
         self._set_buf: pb.Buffer | None = None
-        self._fields_get = pb.BodyFields.BODY_ID | pb.BodyFields.POSITION | \
-            pb.BodyFields.ANGLE | pb.BodyFields.VELOCITY
-        self._fields_set = pb.BodyFields.FORCE | pb.BodyFields.ANGULAR_VELOCITY
-        self._lay_get = pb.get_body_layout(self._fields_get)
-        self._lay_set = pb.get_body_layout(self._fields_set)
-        self._arb_fields = pb.ArbiterFields.BODY_A_ID | pb.ArbiterFields.BODY_B_ID | \
-            pb.ArbiterFields.NORMAL | pb.ArbiterFields.IS_FIRST_CONTACT
-        self._lay_arb = pb.get_arbiter_layout(self._arb_fields)
-        # layout strides are computed properties in pymunk.batch: read them once
-        self._get_stride = self._lay_get.float_stride
-        self._arb_strides = (self._lay_arb.int_stride, self._lay_arb.float_stride)
+        self._batch_layouts()
         self._static_id = self.space.static_body.id
         #: hull pair (a, b) -> max relative speed at first contact; b = 0 for a rock / wall
         self.contact_max: dict[tuple[int, int], float] = {}
@@ -114,6 +88,37 @@ class Physics:
         self._read()
 
     # ------------------------------------------------------------------ construction
+    def _add_hulls(self, v, poses: Sequence[Pose]) -> tuple[list[pymunk.Body], list[pymunk.Shape]]:
+        """One box body per vehicle (its own collision group: a hull never hits itself)."""
+        bodies: list[pymunk.Body] = []
+        shapes: list[pymunk.Shape] = []
+        for k, p in enumerate(poses):
+            body = pymunk.Body(v.mass_kg, math.inf)
+            body.position = (p.x, p.y)
+            body.angle = math.radians(p.heading_deg)
+            box = pymunk.Poly.create_box(body, (v.length_m, v.width_m))
+            box.collision_type = CT_HULL
+            box.friction, box.elasticity = 0.3, 0.1
+            box.filter = pymunk.ShapeFilter(group=k + 1, categories=CAT_HULL)
+            self.space.add(body, box)
+            bodies.append(body)
+            shapes.append(box)
+        return bodies, shapes
+
+    def _batch_layouts(self) -> None:
+        """The pymunk.batch fields and layouts the step reads and writes."""
+        self._fields_get = pb.BodyFields.BODY_ID | pb.BodyFields.POSITION | \
+            pb.BodyFields.ANGLE | pb.BodyFields.VELOCITY
+        self._fields_set = pb.BodyFields.FORCE | pb.BodyFields.ANGULAR_VELOCITY
+        self._lay_get = pb.get_body_layout(self._fields_get)
+        self._lay_set = pb.get_body_layout(self._fields_set)
+        self._arb_fields = pb.ArbiterFields.BODY_A_ID | pb.ArbiterFields.BODY_B_ID | \
+            pb.ArbiterFields.NORMAL | pb.ArbiterFields.IS_FIRST_CONTACT
+        self._lay_arb = pb.get_arbiter_layout(self._arb_fields)
+        # layout strides are computed properties in pymunk.batch: read them once
+        self._get_stride = self._lay_get.float_stride
+        self._arb_strides = (self._lay_arb.int_stride, self._lay_arb.float_stride)
+
     def _add_obstacles(self, s: Scenario) -> list[pymunk.Shape]:
         out = []
         body = self.space.static_body
@@ -269,20 +274,10 @@ class Physics:
             out[k] = any(nx * d[0] + ny * d[1] >= cos_min for nx, ny in normals)
         return out
 
-    def in_contact(self) -> np.ndarray:
-        out = np.zeros(self.n, dtype=bool)
-        out[list(self.touch)] = True
-        return out
-
     def poses(self) -> tuple[Pose, ...]:
         deg = np.degrees(self.angle) % 360.0
         return tuple(Pose(id=i, x=float(x), y=float(y), heading_deg=float(h))
                      for i, (x, y), h in zip(self.ids, self.pos, deg, strict=True))
-
-    def nose(self) -> np.ndarray:
-        """Camera positions: the middle of each hull's bow (N, 2)."""
-        c, s = _rot(self.angle)
-        return self.pos + self.half[0] * np.stack([c, s], axis=1)
 
 
 def _as_slices(rows: np.ndarray, order: np.ndarray):

@@ -31,7 +31,8 @@ from shoal import exitcodes, keys, wire, zconf
 from shoal import scenario as sc
 from shoal.proc.signals import main_thread_only, stop_on_signals
 from shoal.scenario_io import load as load_scenario
-from shoal.world.loop import Limits, Loop, Pacer  # noqa: F401 (the loop's, re-exported)
+from shoal.world.loop import Loop
+from shoal.world.pacing import Limits, Pacer  # noqa: F401 (re-exported for tests)
 
 FIFO_CAPACITY = 10_000
 #: most inbound samples handled per step, so a flood cannot stop the clock

@@ -108,51 +108,51 @@ def _draw_obstacles(ax, scenario: dict) -> None:
                                  label=label))
 
 
-def render_trajectories(summary: dict, state: RunState | None, path: Path) -> Path:
-    """Write the Fig. 6 view of a run to ``path`` (PNG)."""
-    import matplotlib
+class _Once:
+    """A legend label the first time a key is drawn, None after (one entry per kind)."""
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    def __init__(self) -> None:
+        self.seen: set[str] = set()
 
-    fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
-    _draw_obstacles(ax, summary.get("scenario", {}))
-    vehicles = summary.get("vehicles", [])
-    first = dict.fromkeys(("tolc", "path", "loop", "ring", "stop", "edge"), True)
+    def __call__(self, key: str, text: str) -> str | None:
+        if key in self.seen:
+            return None
+        self.seen.add(key)
+        return text
 
-    def once(key: str, text: str) -> str | None:
-        if first[key]:
-            first[key] = False
-            return text
-        return None
 
-    for v in vehicles:
-        start, slot = v.get("start"), v.get("slot")
-        if start is not None and slot is not None:
-            ax.plot([start[0], slot[0]], [start[1], slot[1]], "-", color="red", lw=1.0,
-                    alpha=0.8, label=once("tolc", "TOLC leg (start -> slot)"))
-        if slot is not None:
-            ax.plot(*slot, "o", ms=14, mfc="none", mec="black", mew=1.5,
-                    label=once("ring", "destination"))
-        if state is not None and v["id"] in state.tracks:
-            tr = state.track_array(v["id"])
-            ax.plot(tr[:, 1], tr[:, 2], "-", color="0.35", lw=1.0,
-                    label=once("path", "actual path"))
-            loop = _loop_masks(state, v["id"], tr[:, 0])
-            if loop.any():
-                seg = np.where(loop, tr[:, 1], np.nan), np.where(loop, tr[:, 2], np.nan)
-                ax.plot(*seg, "--", color="tab:green", lw=2.0,
-                        label=once("loop", "ADWCC / consensus loops"))
-                k = int(np.argmax(loop))
-                ax.plot(tr[k, 1], tr[k, 2], "o", ms=11, mfc="none", mec="gold", mew=2,
-                        label=once("stop", "hampered (switch to loops)"))
-        elif v.get("final") is not None and start is not None:
-            ax.plot([start[0], v["final"][0]], [start[1], v["final"][1]], ":", color="0.35")
-        if start is not None:
-            ax.annotate(str(v["id"]), start[:2], textcoords="offset points", xytext=(4, 4),
-                        fontsize=8, color="darkred")
+def _draw_vehicle(ax, v: dict, state: RunState | None, once: _Once) -> None:
+    """One vehicle: its TOLC leg, destination ring, actual path (loops marked), its id."""
+    start, slot = v.get("start"), v.get("slot")
+    if start is not None and slot is not None:
+        ax.plot([start[0], slot[0]], [start[1], slot[1]], "-", color="red", lw=1.0,
+                alpha=0.8, label=once("tolc", "TOLC leg (start -> slot)"))
+    if slot is not None:
+        ax.plot(*slot, "o", ms=14, mfc="none", mec="black", mew=1.5,
+                label=once("ring", "destination"))
+    if state is not None and v["id"] in state.tracks:
+        tr = state.track_array(v["id"])
+        ax.plot(tr[:, 1], tr[:, 2], "-", color="0.35", lw=1.0,
+                label=once("path", "actual path"))
+        loop = _loop_masks(state, v["id"], tr[:, 0])
+        if loop.any():
+            seg = np.where(loop, tr[:, 1], np.nan), np.where(loop, tr[:, 2], np.nan)
+            ax.plot(*seg, "--", color="tab:green", lw=2.0,
+                    label=once("loop", "ADWCC / consensus loops"))
+            k = int(np.argmax(loop))
+            ax.plot(tr[k, 1], tr[k, 2], "o", ms=11, mfc="none", mec="gold", mew=2,
+                    label=once("stop", "hampered (switch to loops)"))
+    elif v.get("final") is not None and start is not None:
+        ax.plot([start[0], v["final"][0]], [start[1], v["final"][1]], ":", color="0.35")
+    if start is not None:
+        ax.annotate(str(v["id"]), start[:2], textcoords="offset points", xytext=(4, 4),
+                    fontsize=8, color="darkred")
+
+
+def _draw_formation(ax, vehicles: list[dict], once: _Once) -> None:
+    """The achieved pyramid (each child to its parent, final truth), starts, finals, leader."""
     by_id = {v["id"]: v for v in vehicles}
-    for v in vehicles:  # the achieved pyramid: each child to its parent, final truth
+    for v in vehicles:
         par = by_id.get(v.get("parent_id"))
         if par is not None and v.get("final") and par.get("final"):
             ax.plot([v["final"][0], par["final"][0]], [v["final"][1], par["final"][1]], "-",
@@ -167,6 +167,22 @@ def render_trajectories(summary: dict, state: RunState | None, path: Path) -> Pa
     if leader is not None:
         ax.plot(*leader["slot"], "o", color="red", ms=6)
         ax.plot(*leader["slot"], "*", color="red", ms=12, label=f"leader (vehicle {leader['id']})")
+
+
+def render_trajectories(summary: dict, state: RunState | None, path: Path) -> Path:
+    """Write the Fig. 6 view of a run to ``path`` (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
+    _draw_obstacles(ax, summary.get("scenario", {}))
+    vehicles = summary.get("vehicles", [])
+    once = _Once()
+    for v in vehicles:
+        _draw_vehicle(ax, v, state, once)
+    _draw_formation(ax, vehicles, once)
     m = summary.get("metrics", {})
     sc = summary.get("scenario", {})
     ax.set_title(f"{sc.get('name', '')}  {summary.get('controller', '')}/"

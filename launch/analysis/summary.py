@@ -87,12 +87,12 @@ def lower_bound(s: sc.Scenario, initial: dict) -> tuple[float, dict]:
 
 
 def plan_in_world(state: RunState, initial: dict, epoch: int | None):
-    """(ord_of, slot_world, axis_deg, members, parent ords) of the final epoch's plan."""
+    """(ord_of, slot_world, axis_deg, members) of the final epoch's plan."""
     if epoch is None:
-        return {}, {}, None, [], ()
+        return {}, {}, None, []
     plan = state.plan_of_epoch(epoch)
     if not plan:
-        return {}, {}, None, [], ()
+        return {}, {}, None, []
     any_status = next(iter(plan.values()))
     members = sorted({int(m) for m in any_status.members} | set(plan))
     anchor = min(members)
@@ -104,7 +104,7 @@ def plan_in_world(state: RunState, initial: dict, epoch: int | None):
     ord_of = {vid: int(st.ord) for vid, st in plan.items()}
     slot_world = {vid: origin + np.array(st.slot, float) for vid, st in plan.items()}
     axis = next((st.axis_deg for st in plan.values() if st.axis_deg is not None), None)
-    return ord_of, slot_world, axis, members, None
+    return ord_of, slot_world, axis, members
 
 
 def parent_ords(s: sc.Scenario, n: int) -> tuple[int | None, ...]:
@@ -136,7 +136,7 @@ def live_errors(s: sc.Scenario, state: RunState) -> tuple[float, float] | None:
     """Current Table-1 maxima from the latest truth and the plan the vehicles report."""
     if state.latest_truth is None or not state.initial:
         return None
-    ord_of, _, axis, members, _ = plan_in_world(state, state.initial, state.final_epoch())
+    ord_of, _, axis, members = plan_in_world(state, state.initial, state.final_epoch())
     if not ord_of or axis is None:
         return None
     final = {int(p.id): (p.x, p.y, p.heading_deg) for p in state.latest_truth.poses}
@@ -190,13 +190,9 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
     initial = initial_poses(s, state)
     final = final_poses(state, initial, world_report)
     epoch = state.final_epoch()
-    ord_of, slot_world, axis, members, _ = plan_in_world(state, initial, epoch)
+    ord_of, slot_world, axis, members = plan_in_world(state, initial, epoch)
     parents = parent_ords(s, len(members) or len(ord_of)) if ord_of else ()
-    vid_of_ord = {o: v for v, o in ord_of.items()}
     err, per_child = _errors(s, final, ord_of, parents, axis)
-    tracks = {VehicleId(v): state.track_array(v)[:, 1:3] for v in state.tracks}
-    dist = {int(k): float(d) for k, d in metrics.distances_travelled(tracks).items()} \
-        if tracks else {}
     # the world's own last time (world.json): the last Clock seen may be up to 1 / truth_hz
     # earlier, and how much earlier depends on when the run stopped (docs/sync.md)
     t_end = max(state.t, float((world_report or {}).get("sim_s") or 0.0))
@@ -206,35 +202,8 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
     except (ImportError, ValueError) as e:  # say so; never lose the rest of the summary
         t_lb, lb_parts = None, {"error": f"{type(e).__name__}: {e}"}
     t_cvg = state.t_cvg() if converged else None
-    vehicles = []
-    for vid in (int(v) for v in vehicle_ids(s.swarm.count)):
-        log = state.vehicles.get(vid)
-        o = ord_of.get(vid)
-        parent_ord = parents[o] if o is not None and o < len(parents) else None
-        slot = slot_world.get(vid)
-        fin = final.get(vid)
-        vehicles.append({
-            "id": vid, "ord": o,
-            "parent_id": vid_of_ord.get(parent_ord) if parent_ord is not None else None,
-            "slot": [float(slot[0]), float(slot[1])] if slot is not None
-            else None,
-            "start": _pose_list(initial[vid]) if vid in initial else None,
-            "final": _pose_list(fin) if fin is not None else None,
-            "slot_error_m": float(np.hypot(*(np.array(fin[:2]) - slot)))
-            if slot is not None and fin is not None else None,
-            "distance_m": dist.get(vid, 0.0),
-            "distance_world_m": (world_report or {}).get("distance_m", {}).get(str(vid)),
-            "hampered": bool(log.hampered_ever) if log else False,
-            "escapes": int(log.latest.escapes) if log and log.latest else 0,
-            "loops": int(log.latest.loops) if log and log.latest else 0,
-            "phase": log.latest.phase if log and log.latest else None,
-            "epoch": int(log.latest.epoch) if log and log.latest else None,
-            "arrived_t_s": log.arrived_t.get(epoch) if log and epoch is not None else None,
-            "time_per_phase_s": durations.get(vid, {}),
-            "counters": dict(log.latest.counters) if log and log.latest else {},
-        })
-    slot_err = [v["slot_error_m"] for v in vehicles if v["slot_error_m"] is not None]
-    distances = [v["distance_m"] for v in vehicles]
+    vehicles = _vehicles(s, state, world_report, initial, final, (ord_of, slot_world, parents),
+                         epoch, durations)
     out = {
         "version": SUMMARY_VERSION,
         "scenario": sc.to_dict(s),
@@ -253,16 +222,7 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
         "pattern": {"kind": s.pattern.kind, "d_e": s.pattern.d_e,
                     "phi_e_deg": s.pattern.phi_e_deg, "axis_deg": axis},
         "vehicles": vehicles,
-        "metrics": {
-            **err,
-            "per_child": per_child,
-            "distance_total_m": float(sum(distances)),
-            "distance_longest_m": float(max(distances)) if distances else 0.0,
-            "slot_error_max_m": float(max(slot_err)) if slot_err else None,
-            "time_per_phase_s": _phase_stats(durations),
-            "hampered": sum(v["hampered"] for v in vehicles),
-            "escapes": sum(v["escapes"] for v in vehicles),
-        },
+        "metrics": _metrics(err, per_child, vehicles, durations),
         "traffic": traffic(world_report),
         "rtf_target": s.run.rtf,
         "rtf_achieved": (t_end / run_wall_s) if run_wall_s > 0 else None,
@@ -274,12 +234,69 @@ def build(s: sc.Scenario, state: RunState, *, world_report: dict | None, process
         "messages": dict(state.by_kind),
     }
     if world_report is not None:
-        out["world"] = {k: world_report[k] for k in ("rtf_achieved", "wall_s", "sim_s", "stop_reason", "drops",
-                                                  "max_hull_contact_speed", "camera", "accepted", "sync")
-                        if k in world_report}
+        out["world"] = {k: world_report[k] for k in WORLD_KEYS if k in world_report}
     if extra:
         out.update(extra)
     return out
+
+
+#: the world report's keys summary.json repeats under "world"
+WORLD_KEYS = ("rtf_achieved", "wall_s", "sim_s", "stop_reason", "drops",
+              "max_hull_contact_speed", "camera", "accepted", "sync")
+
+
+def _vehicles(s, state, world_report, initial, final, plan, epoch, durations) -> list[dict]:
+    """summary.json "vehicles": one row per vehicle id (``plan``: ord_of, slot_world, parents)."""
+    ord_of, slot_world, parents = plan
+    vid_of_ord = {o: v for v, o in ord_of.items()}
+    tracks = {VehicleId(v): state.track_array(v)[:, 1:3] for v in state.tracks}
+    dist = {int(k): float(d) for k, d in metrics.distances_travelled(tracks).items()} \
+        if tracks else {}
+    vehicles = []
+    for vid in (int(v) for v in vehicle_ids(s.swarm.count)):
+        log = state.vehicles.get(vid)
+        latest = log.latest if log else None
+        o = ord_of.get(vid)
+        parent_ord = parents[o] if o is not None and o < len(parents) else None
+        slot = slot_world.get(vid)
+        fin = final.get(vid)
+        vehicles.append({
+            "id": vid, "ord": o,
+            "parent_id": vid_of_ord.get(parent_ord) if parent_ord is not None else None,
+            "slot": [float(slot[0]), float(slot[1])] if slot is not None
+            else None,
+            "start": _pose_list(initial[vid]) if vid in initial else None,
+            "final": _pose_list(fin) if fin is not None else None,
+            "slot_error_m": float(np.hypot(*(np.array(fin[:2]) - slot)))
+            if slot is not None and fin is not None else None,
+            "distance_m": dist.get(vid, 0.0),
+            "distance_world_m": (world_report or {}).get("distance_m", {}).get(str(vid)),
+            "hampered": bool(log.hampered_ever) if log else False,
+            "escapes": int(latest.escapes) if latest else 0,
+            "loops": int(latest.loops) if latest else 0,
+            "phase": latest.phase if latest else None,
+            "epoch": int(latest.epoch) if latest else None,
+            "arrived_t_s": log.arrived_t.get(epoch) if log and epoch is not None else None,
+            "time_per_phase_s": durations.get(vid, {}),
+            "counters": dict(latest.counters) if latest else {},
+        })
+    return vehicles
+
+
+def _metrics(err: dict, per_child: list[dict], vehicles: list[dict], durations: dict) -> dict:
+    """summary.json "metrics": the paper's errors and the distances, phases, hampered."""
+    slot_err = [v["slot_error_m"] for v in vehicles if v["slot_error_m"] is not None]
+    distances = [v["distance_m"] for v in vehicles]
+    return {
+        **err,
+        "per_child": per_child,
+        "distance_total_m": float(sum(distances)),
+        "distance_longest_m": float(max(distances)) if distances else 0.0,
+        "slot_error_max_m": float(max(slot_err)) if slot_err else None,
+        "time_per_phase_s": _phase_stats(durations),
+        "hampered": sum(v["hampered"] for v in vehicles),
+        "escapes": sum(v["escapes"] for v in vehicles),
+    }
 
 
 def assemble(s: sc.Scenario, state: RunState, *, world_report: dict | None,

@@ -32,12 +32,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     for name, (modname, help_) in SUBCOMMANDS.items():
         p = sub.add_parser(name, help=help_, description=help_)
         if only is None or only == name:
-            try:
-                mod = importlib.import_module(modname)
-            except ModuleNotFoundError as e:
-                if e.name != modname:
-                    raise
-                continue
+            mod = importlib.import_module(modname)
             mod.add_arguments(p)
             p.set_defaults(_module=mod)
     return parser
@@ -58,11 +53,8 @@ def main(argv: list[str] | None = None) -> int:
             signals.exit_on_term()
     parser = build_parser(first if first in SUBCOMMANDS else None)
     args = parser.parse_args(argv)
-    mod = getattr(args, "_module", None)
-    if mod is None:
-        parser.error(f"'{args.command}' is not available in this build")
     try:
-        return int(mod.main(args) or 0)
+        return int(args._module.main(args) or 0)
     finally:
         if entry:
             signals.ignore_late_signals()

@@ -82,15 +82,13 @@ def finish(launch: Launch, wall0: float, converged: bool) -> dict | None:
 
 
 def execute(args, s: sc.Scenario, out: Path, hooks=(), holds=(), on_launch=None) -> int:
-
+    """One multi-process run from start to outputs; the exit code (``shoal.exitcodes``).
+    ``hooks`` / ``holds``: called on every supervise iteration / may hold the run's end (the
+    fuzzer); ``on_launch(launch)`` before anything starts (the live view)."""
     wall0 = time.monotonic()
     port = args.port or free_port()
     run = run_name(s)
-    out.mkdir(parents=True, exist_ok=True)
-    for stale in ("world.json", "summary.json", "pids.json", "replay.mp4"):
-        (out / stale).unlink(missing_ok=True)  # a reused DIR must not mix two runs
-    for stale in out.glob("camera-*.mp4"):
-        stale.unlink(missing_ok=True)
+    _fresh_dir(out)
     scenarios.write_resolved(out, s)
     tls = bool(getattr(args, "tls", False))
     creds = None if args.no_acl else credentials.prepare(out, run, s.swarm.count, tls)
@@ -100,7 +98,6 @@ def execute(args, s: sc.Scenario, out: Path, hooks=(), holds=(), on_launch=None)
     launch.hooks, launch.holds, launch.auto_stop = list(hooks), list(holds), auto_stop
     if on_launch is not None:
         on_launch(launch)
-    code = exitcodes.OK
     with launch.interrupted:
         try:
             launch.start_processes(specs, creds)
@@ -125,7 +122,26 @@ def execute(args, s: sc.Scenario, out: Path, hooks=(), holds=(), on_launch=None)
     except Exception as e:
         print(f"error: could not write the run's outputs: {type(e).__name__}: {e}",
               file=sys.stderr)
-        code = exitcodes.FAIL
+    code = _exit_code(launch, converged, wrote=summary is not None)
+    if summary is not None and code != exitcodes.INTERRUPTED:
+        print(f"outputs in {out}: summary.json, run.mcap, trajectories.png"
+              + (", replay.mp4" if args.video else "")
+              + "".join(f", camera-{v}.mp4" for v in camera_videos(args)))
+    return code
+
+
+def _fresh_dir(out: Path) -> None:
+    """Create DIR; remove a previous run's outputs (a reused DIR must not mix two runs)."""
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in ("world.json", "summary.json", "pids.json", "replay.mp4"):
+        (out / stale).unlink(missing_ok=True)
+    for stale in out.glob("camera-*.mp4"):
+        stale.unlink(missing_ok=True)
+
+
+def _exit_code(launch: Launch, converged: bool, wrote: bool) -> int:
+    """Say what went wrong (stderr); the run's exit code."""
+    code = exitcodes.OK if wrote else exitcodes.FAIL
     bad = _check_exits(launch.sup.records())
     if launch.interrupted():
         print(f"interrupted ({launch.interrupted.signal}); every process stopped",
@@ -140,8 +156,4 @@ def execute(args, s: sc.Scenario, out: Path, hooks=(), holds=(), on_launch=None)
     if code == exitcodes.OK and not converged:
         print(f"formation not complete: {launch.end_reason}", file=sys.stderr)
         code = exitcodes.NOT_CONVERGED
-    if summary is not None:
-        print(f"outputs in {out}: summary.json, run.mcap, trajectories.png"
-              + (", replay.mp4" if args.video else "")
-              + "".join(f", camera-{v}.mp4" for v in camera_videos(args)))
     return code

@@ -186,7 +186,6 @@ class Launch:
 
     def supervise(self) -> None:
         """The main loop: record, draw progress, check ends and deaths."""
-        router, world = self.sup.get("router"), self.sup.get("world")
         self.ctl("start")
         self.t_started_wall = last_progress_wall = time.monotonic()
         last_start_sent, last_t = self.t_started_wall, -1.0
@@ -203,48 +202,7 @@ class Launch:
             for hook in self.hooks:
                 hook(self)
             self.report_recorded()
-            if not self.auto_stop and self.state.complete() \
-                    and self.injector.settled(self.state) \
-                    and not any(hold(self) for hold in self.holds):
-                self.t_complete = self.state.t
-                self.end_reason = "formation complete"
-                return
-            if self.state.t >= self.s.run.max_sim_s:
-                self.end_reason = f"max_sim_s ({self.s.run.max_sim_s:g} s) reached"
-                return
-            if self.interrupted():
-                self.end_reason = f"interrupted ({self.interrupted.signal})"
-                return
-            for child in (router, world):
-                if child.poll() is not None:
-                    if child is world and child.exit_code == 0:
-                        why = self.world_stop_reason()
-                        if why == "max_sim_s":  # it stops itself there; the last Clock
-                            self.end_reason = "world reached max_sim_s"  # may be in flight
-                            return
-                        if why == "complete":  # it decided by the Statuses in effect
-                            self.t_complete = (self.world_report() or {}).get("sim_s")
-                            self.end_reason = "formation complete"
-                            return
-                    self.failure = (f"{child.name} died unexpectedly "
-                                    f"({describe_exit(child.exit_code)}) at t={self.state.t:.1f} s"
-                                    + (f": {child.tail()}" if child.tail() else ""))
-                    self.end_reason = "failure"
-                    return
-            for child in self.sup.children:
-                if child.name.startswith("agent-") and child.poll() is not None \
-                        and child.pid not in reported_dead:
-                    reported_dead.add(child.pid)
-                    if not child.expected:
-                        self.progress.message(f"warning: {child.name} exited "
-                                              f"({describe_exit(child.exit_code)}) at "
-                                              f"t={self.state.t:.1f} s")
-            agents = [c for c in self.sup.current() if c.name.startswith("agent-")]
-            if agents and all(c.poll() is not None for c in agents) \
-                    and not self.injector.restart_pending():
-                self.failure = (f"every vehicle process exited (t={self.state.t:.1f} s): "
-                                f"{agents[0].name}: {agents[0].tail(2)}")
-                self.end_reason = "failure"
+            if self._run_over() or self._children_failed(reported_dead):
                 return
             if now - last_progress_wall > self.args.stall_timeout:
                 self.failure = (f"the world clock did not advance for "
@@ -255,6 +213,63 @@ class Launch:
                 self.progress.draw(now, self.progress_line(now))
             if n == 0:
                 time.sleep(0.005)
+
+    def _run_over(self) -> bool:
+        """The run ends here: formation complete (launcher-decided), max_sim_s, a signal."""
+        if not self.auto_stop and self.state.complete() \
+                and self.injector.settled(self.state) \
+                and not any(hold(self) for hold in self.holds):
+            self.t_complete = self.state.t
+            self.end_reason = "formation complete"
+            return True
+        if self.state.t >= self.s.run.max_sim_s:
+            self.end_reason = f"max_sim_s ({self.s.run.max_sim_s:g} s) reached"
+            return True
+        if self.interrupted():
+            self.end_reason = f"interrupted ({self.interrupted.signal})"
+            return True
+        return False
+
+    def _children_failed(self, reported_dead: set[int]) -> bool:
+        """The router or world exited (the world's own clean stop ends the run too), or
+        every vehicle process did; a vehicle's death is reported once as a warning."""
+        for child in (self.sup.get("router"), self.sup.get("world")):
+            if child.poll() is not None:
+                self._core_exited(child)
+                return True
+        for child in self.sup.children:
+            if child.name.startswith("agent-") and child.poll() is not None \
+                    and child.pid not in reported_dead:
+                reported_dead.add(child.pid)
+                if not child.expected:
+                    self.progress.message(f"warning: {child.name} exited "
+                                          f"({describe_exit(child.exit_code)}) at "
+                                          f"t={self.state.t:.1f} s")
+        agents = [c for c in self.sup.current() if c.name.startswith("agent-")]
+        if agents and all(c.poll() is not None for c in agents) \
+                and not self.injector.restart_pending():
+            self.failure = (f"every vehicle process exited (t={self.state.t:.1f} s): "
+                            f"{agents[0].name}: {agents[0].tail(2)}")
+            self.end_reason = "failure"
+            return True
+        return False
+
+    def _core_exited(self, child) -> None:
+        """The router or the world exited: the world's clean stop at max_sim_s or on a
+        complete formation ends the run; anything else is its failure."""
+        if child.name == "world" and child.exit_code == 0:
+            why = self.world_stop_reason()
+            if why == "max_sim_s":  # it stops itself there; the last Clock may be in flight
+                self.end_reason = "world reached max_sim_s"
+                return
+            if why == "complete":  # it decided by the Statuses in effect
+                self.t_complete = (self.world_report() or {}).get("sim_s")
+                self.end_reason = "formation complete"
+                return
+        self.failure = (f"{child.name} died unexpectedly "
+                        f"({describe_exit(child.exit_code)}) at t={self.state.t:.1f} s"
+                        + (f": {child.tail()}" if child.tail() else ""))
+        self.end_reason = "failure"
 
     def world_report(self) -> dict | None:
         """DIR/world.json as the world wrote it on exit (None while it has written none)."""

@@ -179,7 +179,7 @@ class Scene:
         if st is None or not st.initial:
             return None
         try:
-            ord_of, slot, _axis, members, _ = plan_in_world(st, st.initial, st.final_epoch())
+            ord_of, slot, _axis, members = plan_in_world(st, st.initial, st.final_epoch())
         except Exception:  # a half-formed plan mid-run is no error
             return None
         if not ord_of:

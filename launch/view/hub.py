@@ -191,7 +191,7 @@ class Hub:
         if not st.initial:
             return None
         try:
-            ord_of, slot_world, _axis, members, _ = plan_in_world(st, st.initial,
+            ord_of, slot_world, _axis, members = plan_in_world(st, st.initial,
                                                                   st.final_epoch())
         except Exception:  # a half-formed plan mid-run must never stop the view
             return None

@@ -64,10 +64,7 @@ def test_dry_run_defaults_out_and_overrides():
                                         ("agent", "shoal.agents.process")])
 def test_planned_command_lines_parse(sub, module):
     """Each planned command line is accepted by the real subcommand's argument parser."""
-    try:
-        importlib.import_module(module)
-    except ModuleNotFoundError:
-        pytest.skip(f"{module} not built yet")
+    importlib.import_module(module)  # a broken module fails here, it does not skip
     _, procs = dry_run("paper-blender-6")
     lines = [cmd for name, cmd in procs.items() if name == sub or name.startswith(sub + "-")]
     assert lines
@@ -80,9 +77,6 @@ def test_planned_command_lines_parse(sub, module):
 def test_no_password_on_any_planned_command_line(tmp_path):
     """The planned command lines name each process's password file, never a password (even
     one starting with '-'), with and without TLS."""
-    for module in ("shoal.world.process", "shoal.agents.process"):
-        if importlib.util.find_spec(module) is None:
-            pytest.skip(f"{module} not built yet")
     from shoal.launch.inputs import scenarios
     from shoal.launch.processes import specs
 

@@ -50,9 +50,7 @@ def test_paper_scenarios_match_the_paper():
 
 def test_blender_vehicles_1_and_5_are_hampered_at_the_start():
     """The straight TOLC legs of vehicles 1 and 5 (and only theirs) run into a rock."""
-    assign = pytest.importorskip("shoal.assign")
-    pattern = pytest.importorskip("shoal.pattern")
-    from shoal import obstacles
+    from shoal import assign, obstacles, pattern
 
     s = scenarios.load("paper-blender-6")[0]
     poses = spawn.initial_poses(s)

@@ -7,10 +7,7 @@ import numpy as np
 import pytest
 
 from shoal import scenario as sc
-
-pytest.importorskip("shoal.assign")
-pytest.importorskip("shoal.metrics")
-from shoal.launch.analysis import summary as sm  # noqa: E402
+from shoal.launch.analysis import summary as sm
 
 REQUIRED = ("scenario", "seed", "controller", "assignment", "converged", "t_cvg_s", "t_lb_s",
             "pattern", "vehicles", "metrics", "traffic", "rtf_achieved", "reaction_lag_ms",

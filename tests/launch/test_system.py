@@ -1,6 +1,5 @@
 """System tests: real router, world and vehicle processes launched by ``shoal run``."""
 
-import importlib.util
 import json
 import math
 import os
@@ -17,8 +16,6 @@ from shoal.launch.analysis import recorder
 
 pytestmark = pytest.mark.system
 SHOAL = (sys.executable, "-m", "shoal.launch.cli")
-needs_agent = pytest.mark.skipif(importlib.util.find_spec("shoal.agents.process") is None,
-                                 reason="shoal agent not built yet")
 
 
 def recompute(summary):
@@ -38,7 +35,6 @@ def recompute(summary):
     return max(rd), max(rp)
 
 
-@needs_agent
 def test_paper_blender_6_completes_within_the_papers_bounds(tmp_path):
     out = tmp_path / "blender"
     r = subprocess.run([*SHOAL, "run", "paper-blender-6", "--out", str(out), "--rtf", "40",
@@ -90,7 +86,6 @@ def _cmdline_mentions(text: str) -> list[int]:
     return out
 
 
-@needs_agent
 def test_sigint_during_a_run_leaves_no_process_behind(tmp_path, procscan):
     out = tmp_path / "interrupted"
     launcher = subprocess.Popen([*SHOAL, "run", "paper-blender-6", "--out", str(out), "--rtf",

@@ -36,7 +36,7 @@ def gave_up(vid, timeout_s):  # the agent's own give-up is os._exit, which would
 
 
 def test_close_with_a_full_fifo_under_inflow_returns_fast():
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     ep = f"tcp/127.0.0.1:{free_port()}"
     rt = router.spawn(ep)
     try:

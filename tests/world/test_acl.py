@@ -111,7 +111,7 @@ def secured_router(tmp_path_factory):
 
 @pytest.mark.system
 def test_rogue_vehicle_cannot_spoof_or_eavesdrop(secured_router):
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     ep, creds = secured_router
     fifo = zenoh.handlers.FifoChannel
     with open_client(zenoh, ep, "launcher", creds["launcher"]) as launcher, \
@@ -160,7 +160,7 @@ def test_declared_publishers_reach_wildcard_subscribers(secured_router):
     """zenoh filters on the writer's side: a vehicle's declared publisher sends only if
     the ACL lets it learn of a matching subscriber.  The world subscribes with wildcards
     and no exact-key subscriber (recorder) is present here."""
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     ep, creds = secured_router
     fifo = zenoh.handlers.FifoChannel
     with open_client(zenoh, ep, "world", creds["world"]) as world, \
@@ -187,7 +187,7 @@ def test_declared_publishers_reach_wildcard_subscribers(secured_router):
 
 @pytest.mark.system
 def test_wrong_password_and_unknown_user_are_refused(secured_router):
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     ep, creds = secured_router
     for user, pw in (("vehicle5", creds["vehicle5"] + "x"), ("mallory", "whatever"),
                      ("vehicle2", creds["vehicle5"])):

@@ -70,7 +70,7 @@ def roundtrip(zenoh, ep, creds, ca, payload: bytes) -> list[bytes]:
 
 @pytest.mark.system
 def test_clients_that_check_the_router_certificate_get_through(tls_router):
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     port, creds, _, ca, _ = tls_router
     for host in ("127.0.0.1", "localhost"):  # both named in the certificate
         assert b"over-tls" in roundtrip(zenoh, f"tls/{host}:{port}", creds, ca, b"over-tls")
@@ -78,7 +78,7 @@ def test_clients_that_check_the_router_certificate_get_through(tls_router):
 
 @pytest.mark.system
 def test_no_session_without_the_run_ca_or_the_password(tls_router):
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     port, creds, _, ca, other_ca = tls_router
     ep = f"tls/127.0.0.1:{port}"
     refused = [
@@ -146,7 +146,7 @@ class Sniffer:
 
 @pytest.mark.system
 def test_traffic_and_credentials_are_not_readable_on_the_wire(tls_router, tmp_path):
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     if os.geteuid() != 0:
         pytest.skip("reading loopback packets needs root")
     port, creds, _, ca, _ = tls_router

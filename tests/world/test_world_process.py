@@ -6,7 +6,6 @@ so the adapter's contract is tested independently of the physics.
 """
 
 import argparse
-import importlib.util
 import json
 import os
 import signal
@@ -28,7 +27,6 @@ HERE = Path(__file__).resolve().parent
 RUN = "wproc"
 STANDIN = "test_world_process:StandIn"
 REAL = "shoal.world.sim:World"
-HAVE_REAL = importlib.util.find_spec("shoal.world.sim") is not None
 
 
 class StandIn:
@@ -185,10 +183,10 @@ def write_scenario(tmp_path, rtf=50.0, max_sim_s=100000.0, json_too=False) -> Pa
 
 # ---------------------------------------------------------------- the system tests
 @pytest.mark.system
-@pytest.mark.parametrize("world_class", [STANDIN] + ([REAL] if HAVE_REAL else []))
+@pytest.mark.parametrize("world_class", [STANDIN, REAL])
 def test_vehicle_gets_its_own_sense_and_rx_only_and_accounting_is_exact(
         secured, tmp_path, world_class):
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     ep, creds = secured
     scn = write_scenario(tmp_path, json_too=True)
     world = start_world(world_cmd(scn, ep, tmp_path / "out", creds, world_class))
@@ -275,7 +273,7 @@ def test_vehicle_gets_its_own_sense_and_rx_only_and_accounting_is_exact(
 
 @pytest.mark.system
 def test_ctl_stop_fault_and_max_sim_s(secured, tmp_path):
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     ep, creds = secured
     scn = write_scenario(tmp_path, rtf=1000.0, max_sim_s=3.0)
     # max_sim_s: with --autostart it stops by itself at t = 3 s (3 ms of wall at 1000x)
