@@ -1,1 +1,6 @@
-"""shoal.launch: the CLI, scenario loading, process spawning, sweeps and reports."""
+"""shoal.launch: the launcher, in the order a run flows (docs/architecture.md "Launcher layout").
+
+``cli`` (the ``shoal`` command) -> ``inputs`` (scenario files, fault grammar) -> ``processes``
+(a multi-process run) or ``inproc`` (one process, virtual clock) -> ``analysis`` (record,
+summary, checks, pictures); ``experiments`` run many of them; ``view`` shows one.
+"""

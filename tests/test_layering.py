@@ -37,6 +37,19 @@ FORBIDDEN = {
 #: the layer of a package (longest prefix wins)
 LAYERS = {"shoal": "core", "shoal.world": "world", "shoal.agents": "agents",
           "shoal.launch": "launch", "shoal.proc": "proc", "shoal.scenarios": "scenarios"}
+#: inside the launcher, the subpackages each may import (the flow of a run, top to bottom:
+#: docs/architecture.md "Launcher layout"); ``view`` and ``analysis`` read each other (the
+#: record carries the view's Foxglove scene, the view reads the run state), modules acyclic
+LAUNCH_MAY_IMPORT = {
+    "cli": {"processes", "inproc", "inputs", "view", "analysis"},
+    "experiments": {"processes", "inproc", "inputs", "analysis", "cli"},
+    "processes": {"inputs", "analysis"},
+    "inproc": {"inputs", "analysis"},
+    "view": {"inputs", "analysis"},
+    "analysis": {"inputs", "view"},
+    "inputs": set(),
+    "plan": set(),
+}
 MAX_FILE_LINES, MAX_FUNCTION_LINES = 400, 60
 #: today's offenders in src/shoal, being reduced by the [house] vehicle / policy steps; the
 #: lead empties this list (launch/, world/, agents/, proc/ have none and may get none)
@@ -107,6 +120,30 @@ def forbidden_imports(tree: Tree) -> list[str]:
     return bad
 
 
+def unresolved_imports(tree: Tree) -> list[str]:
+    """Imports of ``shoal...`` that name no module of the tree (a stale path after a move,
+    e.g. ``shoal.launch.inproc.runner.runner``), as 'module:line imports target'."""
+    return [f"{name}:{line} imports {target}" for name in tree.modules
+            for target, line in tree.imports(name)
+            if target.split(".")[0] == "shoal" and target not in tree.modules]
+
+
+def launcher_order(tree: Tree, allowed: dict[str, set[str]] = LAUNCH_MAY_IMPORT) -> list[str]:
+    """Imports between the launcher's subpackages that :data:`LAUNCH_MAY_IMPORT` does not
+    allow, as 'module:line (from -> to) imports target'."""
+    def sub(name: str) -> str | None:
+        parts = name.split(".")
+        return parts[2] if len(parts) > 2 and parts[:2] == ["shoal", "launch"] else None
+    bad = []
+    for name in tree.modules:
+        a = sub(name)
+        for target, line in tree.imports(name):
+            b = sub(target)
+            if a and b and a != b and b not in allowed.get(a, set()):
+                bad.append(f"{name}:{line} ({a} -> {b}) imports {target}")
+    return bad
+
+
 def import_cycles(tree: Tree) -> list[list[str]]:
     """Strongly connected components of more than one module (or a module importing itself)
     of the tree's import graph (function-level imports included)."""
@@ -163,6 +200,14 @@ def test_no_layer_imports_what_it_may_not():
 
 def test_there_is_no_import_cycle():
     assert import_cycles(project()) == []
+
+
+def test_every_shoal_import_names_a_module_of_the_tree():
+    assert unresolved_imports(project()) == []
+
+
+def test_the_launcher_subpackages_import_in_the_order_of_a_run():
+    assert launcher_order(project()) == []
 
 
 def test_no_file_over_400_lines_and_no_function_over_60():
@@ -227,6 +272,19 @@ def test_a_cycle_hidden_in_a_function_level_relative_import_is_found(tmp_path):
         "launch/other.py": "from shoal.launch import faults\n"})
     assert import_cycles(t) == [["shoal.launch.faults", "shoal.launch.inproc",
                                  "shoal.launch.safety"]]
+
+
+def test_a_stale_import_path_and_an_upward_launcher_import_are_reported(tmp_path):
+    t = fake_tree(tmp_path, {
+        "launch/inproc/__init__.py": "", "launch/inproc/runner.py": "R = 1\n",
+        "launch/analysis/__init__.py": "",
+        "launch/analysis/report.py": "def f():\n    from shoal.launch.inproc import runner\n",
+        "launch/inproc/x.py": "from shoal.launch.inproc.runner.runner import R\n"})
+    assert unresolved_imports(t) == ["shoal.launch.inproc.x:1 imports "
+                                     "shoal.launch.inproc.runner.runner"]
+    assert launcher_order(t) == ["shoal.launch.analysis.report:2 (analysis -> inproc) imports "
+                                 "shoal.launch.inproc.runner"]
+    assert launcher_order(t, {"analysis": {"inproc"}}) == []
 
 
 def test_oversized_files_and_functions_are_reported_unless_allowed(tmp_path):

@@ -226,14 +226,13 @@ def add_arguments(p) -> None:
 def render_sweep(directory: Path) -> int:
     """A sweep directory (holds results.csv): re-render its figures, print its table."""
     from shoal.launch.analysis import plots, results
-    from shoal.launch.experiments import sweep
 
     try:
         made = plots.render(directory)
     except (ValueError, KeyError, OSError) as e:
         print(f"error: cannot render {directory}: {e}", file=sys.stderr)
         return exitcodes.FAIL
-    print(sweep.summarise(results.read(directory / "results.csv")))
+    print(results.summarise(results.read(directory / "results.csv")))
     print(f"wrote {len(made)} figures in {directory / 'plots'}")
     return exitcodes.OK
 

@@ -1,4 +1,4 @@
-"""``DIR/summary.json``: the outputs-of-a-run contract (DESIGN.md "Outputs of a run").
+"""``DIR/summary.json``: the outputs-of-a-run contract (docs/design.md "Outputs of a run").
 
 Assembled from what the launcher observed on the bus (:class:`shoal.launch.analysis.state.RunState`:
 ground truth, statuses), the world's own report (``DIR/world.json``: traffic accounting)
@@ -11,8 +11,8 @@ and the supervisor's process records.  Positions are ground truth in the world f
 * Table-1 metrics (paper Fig. 7, Table 1) come from ``shoal.metrics.formation_errors`` on the
   FINAL truth poses; ``parent_id`` is the vehicle holding the parent slot (parent ord from
   ``shoal.pattern.make_pattern(...).slots(n).parent``).
-* ``t_lb`` (DESIGN.md §9) = one 360-degree scan at the yaw rate + the airtime of one
-  neighbour table + the bottleneck-optimal longest leg (``shoal.assign.plan(...,
+* ``t_lb`` (docs/design.md "The algorithm", item 9) = one 360-degree scan at the yaw rate
+  + the airtime of one neighbour table + the bottleneck-optimal longest leg (``shoal.assign.plan(...,
   "bottleneck")`` on the true initial positions) at full speed.  A neighbour table is
   counted as ONE full acoustic packet (``channel.max_packet_bytes``): the smallest a table
   can cost when it does not fit in less, so the bound stays a lower bound.  On a shared

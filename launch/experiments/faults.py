@@ -21,7 +21,7 @@ def run_inproc(s: sc.Scenario, out, run: str | None = None,
 
     from shoal.launch.analysis import safety
     from shoal.launch.analysis import summary as sm
-    from shoal.launch.inproc.runner.runner import InprocRun
+    from shoal.launch.inproc.runner import InprocRun
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

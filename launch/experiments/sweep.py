@@ -254,33 +254,6 @@ def _dur(s: float) -> str:
     return f"{s // 3600}h{s % 3600 // 60:02d}m" if s >= 3600 else f"{s // 60}m{s % 60:02d}s"
 
 
-def summarise(rows: list[dict]) -> str:
-    """A short table per (N, controller, assignment): converged/total, t_cvg, errors."""
-    import numpy as np
-
-    groups: dict[tuple, list[dict]] = {}
-    for r in rows:
-        groups.setdefault((int(r["N"]), r["controller"], r["assignment"]), []).append(r)
-    lines = [f"{'N':>5} {'controller':<10} {'assign':<13} {'conv':>7} {'t_cvg med':>10} "
-             f"{'t_cvg/t_lb':>10} {'max d':>7} {'max phi':>7} {'failed':>6}"]
-    for (n, c, a), rs in sorted(groups.items()):
-        conv = [r for r in rs if r.get("converged") is True]
-        t = [r["t_cvg_s"] for r in conv if r.get("t_cvg_s") is not None]
-        q = [r["t_cvg_over_t_lb"] for r in conv if r.get("t_cvg_over_t_lb") is not None]
-        d = [r["metrics.max_rel_distance_error"] for r in rs
-             if r.get("metrics.max_rel_distance_error") is not None]
-        ph = [r["metrics.max_rel_angle_error"] for r in rs
-              if r.get("metrics.max_rel_angle_error") is not None]
-        fail = sum(r["status"] in ("failed", "bad_input") for r in rs)
-        lines.append(
-            f"{n:>5} {c:<10} {a:<13} {len(conv):>3}/{len(rs):<3} "
-            f"{(f'{np.median(t):.0f} s' if t else '-'):>10} "
-            f"{(f'{np.median(q):.1f}' if q else '-'):>10} "
-            f"{(f'{100 * max(d):.1f}%' if d else '-'):>7} "
-            f"{(f'{100 * max(ph):.1f}%' if ph else '-'):>7} {fail:>6}")
-    return "\n".join(lines)
-
-
 def main(args) -> int:
     from shoal.spawn import SpawnError
 
@@ -328,7 +301,7 @@ def main(args) -> int:
         print(f"wrote {out / 'results.csv'} and {len(made)} figures in {out / 'plots'}")
     except Exception as e:  # figures are a convenience; the CSV is the record
         print(f"warning: no figures: {type(e).__name__}: {e}", file=sys.stderr)
-    print(summarise(rows))
+    print(results.summarise(rows))
     if sweep.stop:
         print(f"interrupted ({sweep.stop}); finished runs kept, rerun to resume",
               file=sys.stderr)

@@ -1,4 +1,4 @@
-"""Fault injection for ``shoal run``: the ``--fault`` grammar and the process faults.
+"""Faults of a run: the ``--fault`` grammar, the scenario's faults and their timing.
 
 Faults come from the scenario's ``[[faults]]`` and from ``shoal run --fault KIND:ARGS@TIME``
 (repeatable).  CLI faults are *appended to the scenario* before it is written as
@@ -8,7 +8,8 @@ handled the same way:
 * channel, camera and compass kinds (partition, loss, delay, duplicate, reorder, swizzle,
   blackout, misread, compass-bias) are the world's: it applies them from its own schedule
   at their exact sim time (``World._faults_due``) and says so on ``world/event``;
-* process kinds (kill, restart, pause) are the launcher's: :class:`Injector` applies them
+* process kinds (kill, restart, pause) are the launcher's:
+  :class:`shoal.launch.processes.injector.Injector` applies them
   through the supervisor when the world clock (``Clock`` messages) reaches ``at_s`` and
   publishes an ``Event("fault", ...)`` on ``world/event`` (recorded in the MCAP like the
   world's own, with the sim time the launcher observed).
