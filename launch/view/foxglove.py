@@ -25,8 +25,7 @@ import math
 
 from shoal import scenario as sc
 from shoal import wire
-
-from .hub import PHASE_RGB, ROCK_RGB, UNKNOWN_RGB
+from shoal.launch.view.hub import PHASE_RGB, ROCK_RGB, UNKNOWN_RGB
 
 TOPICS = {"tf": "/foxglove/tf", "hulls": "/foxglove/hulls", "rocks": "/foxglove/rocks",
           "plan": "/foxglove/plan", "log": "/foxglove/log"}
@@ -70,7 +69,7 @@ class Scene:
         self._plan = None
         self._state = None
         if s is not None:
-            from ..state import RunState
+            from shoal.launch.analysis.state import RunState
 
             self._state = RunState("foxglove", s.swarm.count)
 
@@ -174,13 +173,13 @@ class Scene:
 
     def _plan_update(self, t: float):
         """The agreed pattern as a SceneUpdate (None if unchanged or not planned yet)."""
-        from ..summary import parent_ords, plan_in_world
+        from shoal.launch.analysis.summary import parent_ords, plan_in_world
 
         st, fm = self._state, self.fm
         if st is None or not st.initial:
             return None
         try:
-            ord_of, slot, _axis, members, _ = plan_in_world(st, st.initial, st.final_epoch())
+            ord_of, slot, _axis, members = plan_in_world(st, st.initial, st.final_epoch())
         except Exception:  # a half-formed plan mid-run is no error
             return None
         if not ord_of:

@@ -1,5 +1,5 @@
 """Encrypted, authenticated links: ``shoal router --tls`` with a per-run CA, clients that check
-the router's certificate, usrpwd on top (world/router.py, launch/tls.py, src/shoal/zconf.py).
+the router's certificate, usrpwd on top (world/router.py, launch/processes/tls.py, src/shoal/zconf.py).
 
 Real router processes on free loopback ports; the wire test reads loopback packets with an
 AF_PACKET socket (root only, skipped otherwise)."""
@@ -13,10 +13,10 @@ import threading
 import time
 
 import pytest
-from shoal.launch import tls
-from shoal.world import acl, router
 
-from shoal import keys, zconf
+from shoal import exitcodes, keys, zconf
+from shoal.launch.processes import tls
+from shoal.world import acl, router
 
 RUN, COUNT = "tlstest", 2
 SHOAL = (sys.executable, "-m", "shoal.launch.cli")
@@ -70,7 +70,7 @@ def roundtrip(zenoh, ep, creds, ca, payload: bytes) -> list[bytes]:
 
 @pytest.mark.system
 def test_clients_that_check_the_router_certificate_get_through(tls_router):
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     port, creds, _, ca, _ = tls_router
     for host in ("127.0.0.1", "localhost"):  # both named in the certificate
         assert b"over-tls" in roundtrip(zenoh, f"tls/{host}:{port}", creds, ca, b"over-tls")
@@ -78,7 +78,7 @@ def test_clients_that_check_the_router_certificate_get_through(tls_router):
 
 @pytest.mark.system
 def test_no_session_without_the_run_ca_or_the_password(tls_router):
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     port, creds, _, ca, other_ca = tls_router
     ep = f"tls/127.0.0.1:{port}"
     refused = [
@@ -111,7 +111,7 @@ def test_agent_with_a_certificate_that_does_not_match_exits_2(tls_router):
     assert r.returncode == 2, r.stderr
     assert str(other_ca) in r.stderr and ep in r.stderr and "does not match" in r.stderr
     r = agent(f"tls/127.0.0.1:{free_port()}", auth, other_ca)  # nobody listens there
-    assert r.returncode == 3 and "cannot reach the router" in r.stderr, r.stderr
+    assert r.returncode == exitcodes.NO_BUS and "cannot reach the router" in r.stderr, r.stderr
 
 
 class Sniffer:
@@ -146,7 +146,7 @@ class Sniffer:
 
 @pytest.mark.system
 def test_traffic_and_credentials_are_not_readable_on_the_wire(tls_router, tmp_path):
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     if os.geteuid() != 0:
         pytest.skip("reading loopback packets needs root")
     port, creds, _, ca, _ = tls_router
