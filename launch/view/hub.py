@@ -28,10 +28,9 @@ from collections import deque
 
 from shoal import scenario as sc
 from shoal import wire
+from shoal.launch.analysis.state import RunState
 
-from ..state import RunState
-
-#: RGB per phase: the colours of replay.mp4 (launch/video.py), shared with the page
+#: RGB per phase: the colours of replay.mp4 (launch/analysis/video.py), shared with the page
 PHASE_RGB = {"scan": (0, 120, 200), "share": (200, 0, 200), "plan": (255, 160, 0),
              "transit": (220, 40, 40), "adwcc": (0, 170, 0), "consensus": (0, 150, 90),
              "arrived": (30, 30, 30), "rejoin": (140, 90, 30), "lost": (150, 150, 150)}
@@ -186,13 +185,13 @@ class Hub:
 
     def _plan(self) -> dict | None:
         """The agreed pattern in the world frame, when it differs from the last one sent."""
-        from ..summary import parent_ords, plan_in_world
+        from shoal.launch.analysis.summary import parent_ords, plan_in_world
 
         st = self.state
         if not st.initial:
             return None
         try:
-            ord_of, slot_world, _axis, members, _ = plan_in_world(st, st.initial,
+            ord_of, slot_world, _axis, members = plan_in_world(st, st.initial,
                                                                   st.final_epoch())
         except Exception:  # a half-formed plan mid-run must never stop the view
             return None
@@ -211,7 +210,7 @@ class Hub:
         return {"t": self.t, "epoch": st.final_epoch(), "slots": slots, "links": links}
 
     def _metric(self) -> list:
-        from ..summary import live_errors
+        from shoal.launch.analysis.summary import live_errors
 
         try:
             err = live_errors(self.s, self.state)

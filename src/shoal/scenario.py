@@ -1,10 +1,10 @@
-"""Scenario schema (DESIGN.md "Scenario files"): strict, validated, with defaults.
+"""Scenario schema (docs/design.md "Scenario files"): strict, validated, with defaults.
 
 A scenario is TOML text turned into immutable structs.  Unknown keys, wrong types and
 impossible values raise :class:`ScenarioError` whose message names the key, e.g.
 ``scenario key 'pattern.d_e': Expected `float` > 0.0``.  ``--set section.key=value``
 overrides are applied to the raw table before validation, so they are checked the same
-way.  Reading files is the caller's job (``shoal.launch.scenarios``); this module is pure.
+way.  Reading files is the caller's job (``shoal.launch.inputs.scenarios``); this module is pure.
 """
 
 import math

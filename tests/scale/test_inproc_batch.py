@@ -9,10 +9,12 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from shoal.launch import inproc, scaling, scenarios
 
 from shoal import scenario as sc
 from shoal import wire
+from shoal.launch.experiments import scaling
+from shoal.launch.inproc import runner as inproc
+from shoal.launch.inputs import scenarios
 from shoal.vehicle import planning
 from shoal.vehicle.events import RxBatch, RxEvent, SenseEvent, SetTimer
 
@@ -35,7 +37,7 @@ def twins():
 
 def _receive_state(v):
     sh = v.sharing
-    return (v.phase, v.epoch, v.now, dict(v._timers), sorted(v._repairs.items()),
+    return (v.phase, v.epoch, v.now, dict(v.p.timers), sorted(v.tables._repairs.items()),
             v.members.evidence.tolist(), dict(v.members.last_heard),
             Counter({k: n for k, n in v.counters.items() if k.startswith("rx")}),
             None if sh is None else (sorted(sh.tables.items()), dict(sh.announced),

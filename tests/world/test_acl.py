@@ -9,9 +9,9 @@ import sys
 import time
 
 import pytest
-from shoal.world import acl, router
 
-from shoal import keys, zconf
+from shoal import exitcodes, keys, zconf
+from shoal.world import acl, router
 
 RUN, COUNT = "acltest", 6
 
@@ -111,7 +111,7 @@ def secured_router(tmp_path_factory):
 
 @pytest.mark.system
 def test_rogue_vehicle_cannot_spoof_or_eavesdrop(secured_router):
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     ep, creds = secured_router
     fifo = zenoh.handlers.FifoChannel
     with open_client(zenoh, ep, "launcher", creds["launcher"]) as launcher, \
@@ -160,7 +160,7 @@ def test_declared_publishers_reach_wildcard_subscribers(secured_router):
     """zenoh filters on the writer's side: a vehicle's declared publisher sends only if
     the ACL lets it learn of a matching subscriber.  The world subscribes with wildcards
     and no exact-key subscriber (recorder) is present here."""
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     ep, creds = secured_router
     fifo = zenoh.handlers.FifoChannel
     with open_client(zenoh, ep, "world", creds["world"]) as world, \
@@ -187,7 +187,7 @@ def test_declared_publishers_reach_wildcard_subscribers(secured_router):
 
 @pytest.mark.system
 def test_wrong_password_and_unknown_user_are_refused(secured_router):
-    zenoh = pytest.importorskip("zenoh")
+    import zenoh  # a dependency (pyproject): a broken install must fail, not skip
     ep, creds = secured_router
     for user, pw in (("vehicle5", creds["vehicle5"] + "x"), ("mallory", "whatever"),
                      ("vehicle2", creds["vehicle5"])):
@@ -213,4 +213,4 @@ def test_bad_endpoint_and_busy_port_fail_clearly(tmp_path):
         s.bind(("127.0.0.1", 0))
         s.listen()
         r = run_router("--listen", f"tcp/127.0.0.1:{s.getsockname()[1]}", "--no-auth")
-    assert r.returncode == 3 and "cannot listen" in r.stderr and "ready" not in r.stdout
+    assert r.returncode == exitcodes.NO_BUS and "cannot listen" in r.stderr and "ready" not in r.stdout
