@@ -27,7 +27,8 @@ layouts: ``uniform`` (as ``swarm.spawn`` draws today, the same stream), ``line``
 along the area's long axis, jittered across it), ``clusters`` (``groups`` groups at the
 ends of the long axis joined by chains of ``bridge`` vehicles: a thin camera graph).
 
-:func:`expand` runs in :func:`shoal.scenario.from_dict`: the generated rocks are appended
+:func:`expand` runs in :func:`shoal.scenario.from_dict` (registered in
+``shoal.scenario.EXPANDERS`` when the package is imported): the generated rocks are appended
 to ``obstacles`` and the starts become ``swarm.positions``, so the validated scenario (and
 its ``scenario.json``) holds plain obstacles and poses, the same for every process, and the
 section itself is gone.  A field that cannot be placed, or that leaves no room for the
@@ -45,7 +46,6 @@ import numpy as np
 
 from . import obstacles as obs
 from . import scenario as sc
-from . import spawn
 from .rng import stream
 
 Density = Annotated[float, msgspec.Meta(ge=0.0, le=0.6)]
@@ -143,6 +143,8 @@ def _corridor(rng, lo, hi, f: ObstacleField, key: str) -> list[sc.Obstacle]:
 
 def field_obstacles(f: ObstacleField, s: sc.Scenario) -> list[sc.Obstacle]:
     """The rocks of field ``f`` for scenario ``s`` (deterministic in the field's seed)."""
+    from . import spawn  # (scipy) only where a scenario is generated
+
     key = "generate.obstacles.density"
     area = f.area or s.swarm.spawn.area
     lo, hi = np.array(area[0], dtype=float), np.array(area[1], dtype=float)
@@ -162,6 +164,8 @@ def field_obstacles(f: ObstacleField, s: sc.Scenario) -> list[sc.Obstacle]:
 # ------------------------------------------------------------------ spawn layouts
 def _regions(lay: SpawnLayout, s: sc.Scenario) -> list[tuple[np.ndarray, float]]:
     """(centre, radius) of the disk each vehicle is drawn in, vehicle 1 first."""
+    from . import spawn  # (scipy) only where a scenario is generated
+
     (x0, y0), (x1, y1) = s.swarm.spawn.area
     n = s.swarm.count
     lo, hi = np.array([x0, y0]), np.array([x1, y1])
@@ -197,6 +201,8 @@ def _regions(lay: SpawnLayout, s: sc.Scenario) -> list[tuple[np.ndarray, float]]
 
 
 def _draw(regions, s: sc.Scenario, rng: np.random.Generator) -> np.ndarray:
+    from . import spawn  # (scipy) only where a scenario is generated
+
     r = spawn.hull_radius(s)
     sep = max(s.swarm.spawn.min_separation, 2 * r)
     placed = np.empty((0, 2))
@@ -217,6 +223,8 @@ def _draw(regions, s: sc.Scenario, rng: np.random.Generator) -> np.ndarray:
 
 def layout_poses(lay: SpawnLayout, s: sc.Scenario) -> tuple:
     """Initial poses for layout ``lay`` (redrawn while the camera graph is disconnected)."""
+    from . import spawn  # (scipy) only where a scenario is generated
+
     rng = stream(s.seed if lay.seed is None else lay.seed, "spawn")
     if lay.layout == "uniform":
         if lay.seed is not None:
@@ -254,6 +262,8 @@ def _convert(raw: Any, tp, prefix: str):
 def expand(data: dict[str, Any]) -> dict[str, Any]:
     """The raw table with its ``[generate]`` section turned into obstacles and positions
     (module doc); unchanged without one."""
+    from . import spawn  # (scipy) only where a scenario is generated
+
     if "generate" not in data:
         return data
     gen = _convert(data["generate"], Generate, "generate")
@@ -277,3 +287,7 @@ def expand(data: dict[str, Any]) -> dict[str, Any]:
     swarm["positions"] = [[p.x, p.y, p.heading_deg] for p in poses]
     out["swarm"] = swarm
     return out
+
+
+if expand not in sc.EXPANDERS:
+    sc.EXPANDERS.append(expand)

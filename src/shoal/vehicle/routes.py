@@ -160,13 +160,12 @@ def route(start, goal, points, clearance: float) -> list[tuple[float, float]]:
 ROUTE_MARGIN_M = 0.4
 
 
-def route_clearance(sc) -> float:
+def route_clearance(ctx) -> float:
     """How far a planned leg keeps off a known rock point (m): the transit's hamper
-    corridor (half a hull width + its margin, :mod:`.motion`) plus :data:`ROUTE_MARGIN_M`,
-    so a vehicle on its route does not see the rock in its corridor."""
-    from .motion import CORRIDOR_MARGIN_M
-
-    return sc.vehicle.width_m / 2 + CORRIDOR_MARGIN_M + ROUTE_MARGIN_M
+    corridor (``ctx.half_width``: half a hull width + its margin, :mod:`.motion`) plus
+    :data:`ROUTE_MARGIN_M`, so a vehicle on its route does not see the rock in its
+    corridor."""
+    return ctx.half_width + ROUTE_MARGIN_M
 
 
 def along(ctx):
@@ -178,7 +177,7 @@ def along(ctx):
     if ctx.sc.strategy.rocks != "share" or not ctx.plan.reef:
         return 0, None
     start = np.asarray(ctx.plan.positions[ctx.me], dtype=float)
-    way = route(start, ctx.slot, ctx.plan.reef, route_clearance(ctx.sc))
+    way = route(start, ctx.slot, ctx.plan.reef, route_clearance(ctx))
     if len(way) > 1:
         ctx.log.append(f"route around known rocks: {len(way) - 1} waypoints")
     for k, w in enumerate(way[:-1]):
