@@ -120,7 +120,7 @@ def table(rows: list[dict]) -> str:
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault((r["family"], r["n"]), []).append(r)
-    head = (f"| {'case':<16} | runs | conv | pairs in bounds | worst d / phi | p99 d / phi "
+    head = (f"| {'case':<22} | runs | conv | pairs in bounds | worst d / phi | p99 d / phi "
             f"| t_cvg med / p95 s | p95 t/t_lb | esc | contacts |")
     out = [head, "|" + "|".join("---" for _ in range(10)) + "|"]
     for (fam, n), rs in groups.items():
@@ -132,9 +132,9 @@ def table(rows: list[dict]) -> str:
         conv = [r for r in ok if r["converged"]]
         t = [r["t_cvg"] for r in conv if r["t_cvg"] is not None]
         ratio = [r["ratio"] for r in conv if r["ratio"] is not None]
-        case = f"{fam}-{n}" if n else fam
+        case = f"{fam}-{n}" if n else f"shipped {fam}"
         out.append(
-            f"| {case:<16} | {len(gen)}/{len(rs)} | {len(conv)}/{len(gen)} | {inb:>14.1%} "
+            f"| {case:<22} | {len(gen)}/{len(rs)} | {len(conv)}/{len(gen)} | {inb:>14.1%} "
             f"| {d.max() if len(d) else float('nan'):.0%} / {p.max() if len(p) else float('nan'):.0%} "
             f"| {_pct(d, 99):.0%} / {_pct(p, 99):.0%} "
             f"| {_pct(t, 50):.0f} / {_pct(t, 95):.0f} | {_pct(ratio, 95):.2f} "
