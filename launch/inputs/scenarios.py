@@ -29,7 +29,7 @@ def load(spec: str, sets: list[str] = (), seed: int | None = None,
     if rtf is not None:
         overrides.append('run.rtf="max"' if rtf == "max" else f"run.rtf={float(rtf)!r}")
     data, source = scenario_io.raw_table(spec)
-    return sc.from_dict(sc.apply_overrides(data, overrides)), source
+    return scenario_io.from_raw(sc.apply_overrides(data, overrides)), source
 
 
 def check_spawn(s: sc.Scenario):

@@ -7,5 +7,3 @@ the launcher (``shoal.launch``) are adapters around it.
 """
 
 __version__ = "0.1.0"
-
-from . import generate  # noqa: E402,F401 - registers the [generate] expansion of scenarios

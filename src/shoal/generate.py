@@ -27,8 +27,8 @@ layouts: ``uniform`` (as ``swarm.spawn`` draws today, the same stream), ``line``
 along the area's long axis, jittered across it), ``clusters`` (``groups`` groups at the
 ends of the long axis joined by chains of ``bridge`` vehicles: a thin camera graph).
 
-:func:`expand` runs in :func:`shoal.scenario.from_dict` (registered in
-``shoal.scenario.EXPANDERS`` when the package is imported): the generated rocks are appended
+:func:`expand` runs where a scenario file is read (:func:`shoal.scenario_io.from_raw`,
+used by the launcher's and the processes' readers) before :func:`shoal.scenario.from_dict`: the generated rocks are appended
 to ``obstacles`` and the starts become ``swarm.positions``, so the validated scenario (and
 its ``scenario.json``) holds plain obstacles and poses, the same for every process, and the
 section itself is gone.  A field that cannot be placed, or that leaves no room for the
@@ -287,7 +287,3 @@ def expand(data: dict[str, Any]) -> dict[str, Any]:
     swarm["positions"] = [[p.x, p.y, p.heading_deg] for p in poses]
     out["swarm"] = swarm
     return out
-
-
-if expand not in sc.EXPANDERS:
-    sc.EXPANDERS.append(expand)

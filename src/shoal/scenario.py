@@ -421,18 +421,11 @@ def _check_channel(c: Channel) -> None:
                             f"{c.bitrate_bps} bit/s = {air:.3f} s); 0 = automatic")
 
 
-#: raw-table rewriters :func:`from_dict` applies before validation: shoal.generate adds the
-#: [generate] expansion when the package is imported (this module imports none of them)
-EXPANDERS: list = []
-
-
 def from_dict(data: dict[str, Any]) -> Scenario:
-    """Resolve the profile (:func:`resolve_profile`), expand ``[generate]``
-    (:func:`shoal.generate.expand`) and validate a raw table.  Raises
+    """Resolve the profile (:func:`resolve_profile`) and validate a raw table (a
+    ``[generate]`` section must have been expanded: :func:`shoal.scenario_io.from_raw`).  Raises
     :class:`ScenarioError` naming the key."""
     data = _fill_preset(resolve_profile(data))
-    for expand in EXPANDERS:
-        data = expand(data)
     try:
         s = msgspec.convert(data, Scenario, strict=False)
     except msgspec.ValidationError as e:

@@ -12,6 +12,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from . import generate
 from . import scenario as sc
 
 
@@ -59,4 +60,11 @@ def raw_table(spec: str) -> tuple[dict[str, Any], str]:
 def load(spec: str, sets: list[str] = ()) -> sc.Scenario:
     """Resolve, apply ``section.key=value`` overrides and validate."""
     data, _ = raw_table(spec)
-    return sc.from_dict(sc.apply_overrides(data, list(sets)))
+    return from_raw(sc.apply_overrides(data, list(sets)))
+
+
+def from_raw(data: dict[str, Any]) -> sc.Scenario:
+    """A raw table (overrides applied) to a scenario: its ``[generate]`` section expanded
+    (:func:`shoal.generate.expand`, after the profile and preset are resolved), then
+    validated (:func:`shoal.scenario.from_dict`).  Raises ScenarioError naming the key."""
+    return sc.from_dict(generate.expand(sc._fill_preset(sc.resolve_profile(data))))

@@ -11,7 +11,7 @@ import pytest
 
 from shoal import obstacles as obs
 from shoal import scenario as sc
-from shoal import spawn
+from shoal import scenario_io, spawn
 
 
 def raw(kind="reef", density=0.04, count=12, layout=None, **field):
@@ -29,8 +29,8 @@ def circles(s):
 
 @pytest.mark.parametrize("seed", [1, 2, 3])
 def test_a_reef_is_seeded_at_its_density_and_keeps_its_gap(seed):
-    s = sc.from_dict({**raw(), "seed": seed})
-    assert sc.from_dict({**raw(), "seed": seed}) == s  # same seed, same reef and starts
+    s = scenario_io.from_raw({**raw(), "seed": seed})
+    assert scenario_io.from_raw({**raw(), "seed": seed}) == s  # same seed, same reef and starts
     c = circles(s)
     area = 22.0 * 22.0
     cover = float(np.sum(math.pi * c[:, 2] ** 2)) / area
@@ -41,26 +41,26 @@ def test_a_reef_is_seeded_at_its_density_and_keeps_its_gap(seed):
     assert s.swarm.positions is not None and s.swarm.spawn is None
     assert np.all(obs.signed_clearance(np.array([[p.x, p.y] for p in poses]), s.obstacles)
                   >= spawn.hull_radius(s))
-    other = sc.from_dict({**raw(), "seed": seed + 10})
+    other = scenario_io.from_raw({**raw(), "seed": seed + 10})
     assert circles(other).shape != c.shape or not np.allclose(circles(other), c)
 
 
 def test_a_grid_has_the_spacing_of_its_density():
-    s = sc.from_dict(raw("grid", 0.03, count=20, radius=[0.3, 0.3]))
+    s = scenario_io.from_raw(raw("grid", 0.03, count=20, radius=[0.3, 0.3]))
     c = circles(s)
     xs = np.unique(np.round(c[:, 0], 9))
     assert np.allclose(np.diff(xs), 0.3 * math.sqrt(math.pi / 0.03))
 
 
 def test_layouts_line_and_clusters_with_a_thin_bridge():
-    line = sc.from_dict({**raw("reef", 0.0, count=8, layout="line"),
+    line = scenario_io.from_raw({**raw("reef", 0.0, count=8, layout="line"),
                          "swarm": {"count": 8, "spawn": {"area": [[-10.0, -2.0], [10.0, 2.0]]}}})
     xs = [p[0] for p in line.swarm.positions]
     assert xs == sorted(xs) and max(abs(p[1]) for p in line.swarm.positions) <= 0.5 + 1e-9
     d = {"name": "c", "seed": 4, "swarm": {"count": 23, "spawn": {
         "area": [[-19.0, -6.0], [19.0, 6.0]]}},
          "generate": {"spawn": {"layout": "clusters", "groups": 2, "bridge": 3}}}
-    s = sc.from_dict(d)
+    s = scenario_io.from_raw(d)
     poses = spawn.initial_poses(s)
     edges = spawn.camera_graph(poses, s)
     assert len(spawn.components([p.id for p in poses], edges)) == 1
@@ -70,7 +70,7 @@ def test_layouts_line_and_clusters_with_a_thin_bridge():
 
 
 def test_scenario_json_is_plain_and_reloads_the_same(tmp_path):
-    s = sc.from_dict(raw())
+    s = scenario_io.from_raw(raw())
     text = json.dumps(sc.to_dict(s))
     assert "generate" not in text
     assert sc.from_dict(json.loads(text)) == s
@@ -84,7 +84,7 @@ def test_scenario_json_is_plain_and_reloads_the_same(tmp_path):
 ])
 def test_bad_generators_name_the_key(bad, key):
     with pytest.raises(sc.ScenarioError) as e:
-        sc.from_dict({**raw(), "generate": {"obstacles": bad}})
+        scenario_io.from_raw({**raw(), "generate": {"obstacles": bad}})
     assert e.value.key == key
 
 
