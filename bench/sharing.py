@@ -2,6 +2,7 @@
 
     /work/venv/bin/python bench/sharing.py [--n 6 10 21 55] [--seeds 5] [--loss 0.2]
     /work/venv/bin/python bench/sharing.py --macs none aloha csma tdma [--max-s 1200]
+    /work/venv/bin/python bench/sharing.py --n 10 --macs tdma --strategy share_pace=duty
 
 For each swarm size N and seed: N vehicles spawned at random (density kept constant: a
 square of side 3 * sqrt(N) m, Assumption 1 holds), the default channel (500 bit/s, 64-byte
@@ -43,12 +44,12 @@ def _harness():
     return mod.Harness
 
 
-def one(n: int, seed: int, loss: float, mac: str | None = None, max_s: float = 3000.0
-        ) -> dict:
+def one(n: int, seed: int, loss: float, mac: str | None = None, max_s: float = 3000.0,
+        strategy: dict | None = None) -> dict:
     side = 3.0 * math.sqrt(n)
     channel = {"loss": loss, "collisions": "none"} if mac is None else {"loss": loss, "mac": mac}
     sc = scenario.from_dict({
-        "name": f"share-{n}", "seed": seed, "channel": channel,
+        "name": f"share-{n}", "seed": seed, "channel": channel, "strategy": strategy or {},
         "swarm": {"count": n, "spawn": {"area": [[0.0, 0.0], [side, side]],
                                         "min_separation": 1.5}}})
     poses = {p.id: (p.x, p.y, p.heading_deg) for p in spawn.initial_poses(sc)}
@@ -88,7 +89,10 @@ def main() -> int:
     p.add_argument("--macs", nargs="+", choices=scenario.MACS[1:],
                    help="shared medium on, one row per MAC")
     p.add_argument("--max-s", type=float, default=3000.0, help="sim seconds per run, at most")
+    p.add_argument("--strategy", action="append", default=[], metavar="KEY=VALUE",
+                   help="a strategy switch for every run, e.g. share_pace=duty")
     a = p.parse_args()
+    a.strategy = dict(kv.split("=", 1) for kv in a.strategy)
     if a.macs:
         return medium_table(a)
     print(f"sharing phase, channel 500 bit/s, 64-byte packets, loss {a.loss:.0%}, "
@@ -99,7 +103,7 @@ def main() -> int:
     for n in a.n:
         rows, t0 = [], time.perf_counter()
         for seed in range(a.seeds):
-            rows.append(one(n, seed, a.loss))
+            rows.append(one(n, seed, a.loss, strategy=a.strategy))
         wall = (time.perf_counter() - t0) / a.seeds
         ok = sum(r["ok"] for r in rows)
 
@@ -124,7 +128,7 @@ def medium_table(a) -> int:
     for n in a.n:
         for mac in a.macs:
             t0 = time.perf_counter()
-            rows = [one(n, seed, a.loss, mac, a.max_s) for seed in range(a.seeds)]
+            rows = [one(n, seed, a.loss, mac, a.max_s, a.strategy) for seed in range(a.seeds)]
             wall = (time.perf_counter() - t0) / a.seeds
             ok = [r for r in rows if r["ok"]]
             t = [r["t_agree"] for r in ok]

@@ -124,6 +124,10 @@ class Strategy(_S):
     #: when every vehicle's latest check is within eps_tr: a formation-wide stop, fair to
     #: compare with the hybrid); "early" = the first stop ends it (shoal before #15)
     consensus_stop: Literal["formation", "early"] = "formation"
+    #: heartbeats while sharing (shoal.vehicle.pace): "duty" = at most one per 2.5 medium
+    #: costs of one (under TDMA: one per 2.6 frames); "slot" = under TDMA one may go in
+    #: every own slot, and a packet that fits the rest of the slot goes ahead (docs/performance.md)
+    share_pace: Literal["duty", "slot"] = "slot"
 
 
 class Run(_S):
@@ -346,14 +350,14 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
         "strategy": {"beta": "cosine", "hampered": "detour", "loop_scan": "sector",
                      "step": "estimate", "stop_rule": "mean", "settle": "adwcc",
                      "outliers": "reject", "scan_motion": "sweep", "rocks": "share",
-                     "consensus_stop": "formation"},
+                     "consensus_stop": "formation", "share_pace": "slot"},
         "noise": {"move": "relative"},
     },
     "paper": {
         "strategy": {"beta": "paper", "hampered": "adwcc", "loop_scan": "full",
                      "step": "adwcc", "stop_rule": "paper", "settle": "none",
                      "outliers": "keep", "scan_motion": "stop", "rocks": "none",
-                     "consensus_stop": "formation"},
+                     "consensus_stop": "formation", "share_pace": "duty"},
         "noise": {"move": "paper"},
     },
 }

@@ -28,7 +28,7 @@ from shoal.ids import vehicle_ids
 from shoal.scenario import Scenario
 
 from . import acoustic as ac
-from . import rocks
+from . import pace, rocks
 from .coordination import OPEN_DELAY, Coordination
 from .driver import Driver
 from .events import (
@@ -58,10 +58,7 @@ REPAIR_BASE, REPAIR_PER_N = 1.0, 0.1  # s: others wait U(base, base + per_n * N)
 REPAIR_HOLDOFF = 1.5  # s: requests for a table just (re)sent are stale heartbeats
 SHARE_HB_S = 3.0  # s: heartbeat period while sharing and not yet planned (they are the NACKs)
 SHARE_RETX = 3.0  # s: first retransmission of the own table, doubled up to heartbeat_s
-#: heartbeats at most one per HB_DUTY airtimes of a heartbeat: a big swarm's heartbeat
-#: (1000 vehicles: 389 bytes, 6.5 s at 500 bit/s) sent every SHARE_HB_S would take all of the
-#: modem's time and starve the tables (docs/scaling.md); small swarms are not affected
-HB_DUTY = 2.5
+HB_DUTY = pace.HB_DUTY  # (strategy.share_pace "duty"; shoal.vehicle.pace)
 RATE = {"join": 5.0, "announce": 3.0}
 #: counter of a decoded packet's kind, by its type (what ``ac.kind_of`` names its bytes)
 _RX_COUNTER = {ac.TabFragment: "rx_tab", ac.Heartbeat: "rx_hb", ac.EpochAnnounce: "rx_epoch",
@@ -97,7 +94,8 @@ class Vehicle(Coordination):
         self.outcome: str | None = None
         self.members = Membership(self.vid, sc.strategy.lost_after_s)
         self.counters: Counter[str] = Counter()
-        self.txq = TxQueue(sc.channel.bitrate_bps, make_mac(self.vid, sc))
+        mac = make_mac(self.vid, sc)
+        self.txq = TxQueue(sc.channel.bitrate_bps, mac, fill=pace.slotted(sc, mac))
         self.driver = Driver(sc, self._cmd, lambda at: self._timer("cmd", at), self._odometry)
         self._out: list = []
         self._seq = 0
@@ -448,7 +446,7 @@ class Vehicle(Coordination):
         n = len(self.roster)
         if self._gap[0] != n:
             size = ac.hb_size(n, ac.best_age_bits(n, self.sc.channel.max_packet_bytes))
-            self._gap = (n, HB_DUTY * GUARD * self.txq.cost(size))
+            self._gap = (n, pace.hb_gap(self.sc, self.txq.mac, self.txq.cost(size), GUARD))
         return self._gap[1]
 
     def _heartbeat(self) -> bytes:
@@ -479,7 +477,7 @@ class Vehicle(Coordination):
             if name == "hbsoon" and self.now < self._last_hb + gap:
                 self._timer("hbsoon", self._last_hb + gap)  # too soon for the air: later
                 return
-            self._send(self._heartbeat(), CONTROL, "hb")
+            self._send(self._heartbeat(), pace.hb_prio(self.txq.fill, CONTROL, DATA), "hb")
             self._last_hb = self.now
             if name == "hb":
                 hb = self.sc.strategy.heartbeat_s

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from .mac import NoMac
+from .pace import fill_pick
 
 GUARD = 1.05
 CONTROL, DATA = 0, 1
@@ -38,9 +39,12 @@ class TxQueue:
     """Items in a heap by (prio, order) with a key index, so a put, a replace and a pop are
     O(log n) (a 1000-vehicle swarm queues hundreds of repair fragments per vehicle)."""
 
-    def __init__(self, bitrate_bps: float, mac=None):
+    def __init__(self, bitrate_bps: float, mac=None, fill: bool = False):
         self.bitrate = float(bitrate_bps)
         self.mac = mac if mac is not None else NoMac()
+        #: a packet that fits the rest of the MAC's slot may go ahead of a blocked head
+        #: (``strategy.share_pace = "slot"``, :func:`shoal.vehicle.pace.fill_pick`)
+        self.fill = bool(fill)
         self._heap: list[tuple[int, int, _Item]] = []
         self._live: dict[int, _Item] = {}  # order -> item still queued
         self._keyed: dict[object, _Item] = {}
@@ -96,9 +100,14 @@ class TxQueue:
                 continue  # cleared
             at = self.mac.release_at(now, self.airtime(len(it.payload)))
             if at > now + 1e-9:
-                self.free_at = at  # the MAC's moment: the vehicle's tx timer wakes it then
-                break
-            heapq.heappop(self._heap)
+                alt = fill_pick(self._heap, self._live, now, self.mac, self.airtime) \
+                    if self.fill else None
+                if alt is None:
+                    self.free_at = at  # the MAC's moment: the vehicle's tx timer wakes it
+                    break
+                it = alt  # fits the rest of the slot: goes ahead (left in the heap, stale)
+            else:
+                heapq.heappop(self._heap)
             self._drop(it)
             if it.cancel is not None and it.cancel():
                 self.cancelled += 1

@@ -1,0 +1,73 @@
+"""How a vehicle paces its heartbeats and fills its TDMA slot: ``strategy.share_pace``.
+
+The sharing phase (Alg. 1 line 4 and the digest agreement, :mod:`shoal.vehicle.share`) ends
+when every member has heard every table and knows that every member announced the same
+digest; the digests travel in heartbeats only.  Two readings of "how often may a vehicle
+send a heartbeat" (not a question the paper asks: its channel has no medium model):
+
+* ``"duty"`` (profile ``paper``; shoal before #16): at most one heartbeat per ``HB_DUTY``
+  medium costs of one (``TxQueue.cost``).  Under TDMA a packet costs a whole frame, so on
+  a shared medium a heartbeat went out once per 2.6 frames (open-water-10: every 30 s) and
+  the agreement took 5-8 frames after the last table.
+* ``"slot"`` (profile ``shoal``): under a TDMA MAC a vehicle's slot is its own - a heartbeat
+  there takes no airtime from anyone else, only from its own queue - so a heartbeat may go
+  in every own slot (the gap is one frame), and a queued packet that still fits the rest
+  of the slot goes ahead of a head packet that does not (:class:`SlotFill`: a heartbeat
+  after a short table fragment, instead of waiting a frame).  With any other MAC the duty
+  rule stays (there the medium cost is shared).
+
+Pure: sizes and the scenario come in, no clock.
+"""
+
+from __future__ import annotations
+
+from shoal.scenario import Scenario
+
+from .mac import NoMac, Tdma
+
+#: heartbeats at most one per HB_DUTY medium costs of one under ``share_pace = "duty"`` (a
+#: big swarm's heartbeat - 1000 vehicles: 389 bytes, 6.5 s at 500 bit/s - sent every few
+#: seconds would take all of the modem's time and starve the tables, docs/scaling.md)
+HB_DUTY = 2.5
+#: how many queued packets behind a blocked head a slot fill looks at
+FILL_LOOKAHEAD = 8
+
+
+def slotted(sc: Scenario, mac: NoMac) -> bool:
+    """True when ``share_pace = "slot"`` applies: the switch is on and the MAC is TDMA."""
+    return sc.strategy.share_pace == "slot" and isinstance(mac, Tdma)
+
+
+def hb_gap(sc: Scenario, mac: NoMac, medium_cost: float, guard: float) -> float:
+    """Least spacing of two heartbeats of one vehicle (s).  ``medium_cost``: what one
+    heartbeat costs under the MAC (``TxQueue.cost``).  Under ``"slot"`` with TDMA: one
+    frame less a hair, so the next own slot always qualifies."""
+    if slotted(sc, mac):
+        return mac.frame * (1.0 - 1e-6)
+    return HB_DUTY * guard * medium_cost
+
+
+def hb_prio(slot_fill: bool, control: int, data: int) -> int:
+    """The queue priority of a heartbeat: ``control`` (ahead of every table fragment) under
+    the duty rule; under ``"slot"`` the fragments' own (first come, first served), since a
+    heartbeat in every slot ahead of a fragment that does not fit beside it would starve
+    the tables (bench/sharing.py: no agreement in 900 s at N = 10)."""
+    return data if slot_fill else control
+
+
+def fill_pick(heap: list, live: dict, now: float, mac: NoMac, airtime) -> object | None:
+    """The first live queued item (in queue order, at most ``FILL_LOOKAHEAD`` looked at
+    behind the blocked head) that the MAC releases at ``now``; None if there is none.
+    ``heap`` holds ``(prio, order, item)``, ``live`` maps order -> item still queued."""
+    import heapq
+
+    seen = 0
+    for _, order, it in heapq.nsmallest(FILL_LOOKAHEAD + 1, heap)[1:]:
+        if live.get(order) is not it:
+            continue
+        seen += 1
+        if mac.release_at(now, airtime(len(it.payload))) <= now + 1e-9:
+            return it
+        if seen >= FILL_LOOKAHEAD:
+            break
+    return None
