@@ -128,6 +128,10 @@ class Strategy(_S):
     #: costs of one (under TDMA: one per 2.6 frames); "slot" = under TDMA one may go in
     #: every own slot, and a packet that fits the rest of the slot goes ahead (docs/performance.md)
     share_pace: Literal["duty", "slot"] = "slot"
+    #: the gate to planning (shoal.vehicle.pace.may_commit): "agreed" = every table held and
+    #: every member known to announce the same digest; "complete" = every table held (the
+    #: announcements go on while moving; a conflict still opens a new epoch)
+    commit: Literal["agreed", "complete"] = "complete"
 
 
 class Run(_S):
@@ -350,14 +354,16 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
         "strategy": {"beta": "cosine", "hampered": "detour", "loop_scan": "sector",
                      "step": "estimate", "stop_rule": "mean", "settle": "adwcc",
                      "outliers": "reject", "scan_motion": "sweep", "rocks": "share",
-                     "consensus_stop": "formation", "share_pace": "slot"},
+                     "consensus_stop": "formation", "share_pace": "slot",
+                     "commit": "complete"},
         "noise": {"move": "relative"},
     },
     "paper": {
         "strategy": {"beta": "paper", "hampered": "adwcc", "loop_scan": "full",
                      "step": "adwcc", "stop_rule": "paper", "settle": "none",
                      "outliers": "keep", "scan_motion": "stop", "rocks": "none",
-                     "consensus_stop": "formation", "share_pace": "duty"},
+                     "consensus_stop": "formation", "share_pace": "duty",
+                     "commit": "agreed"},
         "noise": {"move": "paper"},
     },
 }

@@ -112,6 +112,7 @@ class Vehicle(Coordination):
         self._last_hb = -1e18  # when a heartbeat was last queued
         self._gap: tuple[int, float] = (-1, 0.0)  # (roster size, least heartbeat spacing)
         self._retx = SHARE_RETX
+        self._tab_since_hb = False  # a fragment went out after the last heartbeat
         self._last: dict[str, float] = {}
         self._joiners: set[int] = set()
         self._seen_joins: set[tuple[int, int]] = set()
@@ -183,6 +184,7 @@ class Vehicle(Coordination):
             self.counters[f"tx_packets_{phase}"] += 1
             self.counters[f"tx_bytes_{phase}"] += len(payload)
             self.counters[f"tx_{kind}"] += 1
+            self._tab_since_hb = kind == "tab" or (kind != "hb" and self._tab_since_hb)
             if kind == "tab" and self.sharing is not None:
                 try:
                     f = ac.decode(payload)
@@ -285,11 +287,15 @@ class Vehicle(Coordination):
 
     def _check_agreement(self) -> None:
         sh = self.sharing
-        if sh is None or self.plan is not None or self.phase in ("lost", "rejoin"):
+        if sh is None or self.phase in ("lost", "rejoin"):
+            return
+        if self.plan is not None:
+            if pace.watch_conflict(self.sc) and sh.conflict():
+                self._conflict()  # committed before the agreement: a conflict still counts
             return
         if sh.conflict():
             self._conflict()
-        if sh.agreed():
+        if pace.may_commit(self.sc, sh):
             self._commit()
 
     def _commit(self) -> None:
@@ -477,7 +483,8 @@ class Vehicle(Coordination):
             if name == "hbsoon" and self.now < self._last_hb + gap:
                 self._timer("hbsoon", self._last_hb + gap)  # too soon for the air: later
                 return
-            self._send(self._heartbeat(), pace.hb_prio(self.txq.fill, CONTROL, DATA), "hb")
+            self._send(self._heartbeat(), pace.hb_prio(self.txq.fill, self._tab_since_hb,
+                                                       CONTROL, DATA), "hb")
             self._last_hb = self.now
             if name == "hb":
                 hb = self.sc.strategy.heartbeat_s

@@ -47,12 +47,17 @@ def hb_gap(sc: Scenario, mac: NoMac, medium_cost: float, guard: float) -> float:
     return HB_DUTY * guard * medium_cost
 
 
-def hb_prio(slot_fill: bool, control: int, data: int) -> int:
+def hb_prio(slot_fill: bool, tab_since_hb: bool, control: int, data: int) -> int:
     """The queue priority of a heartbeat: ``control`` (ahead of every table fragment) under
-    the duty rule; under ``"slot"`` the fragments' own (first come, first served), since a
-    heartbeat in every slot ahead of a fragment that does not fit beside it would starve
-    the tables (bench/sharing.py: no agreement in 900 s at N = 10)."""
-    return data if slot_fill else control
+    the duty rule.  Under ``"slot"``: ahead of the fragments only if a fragment went out
+    since the last heartbeat, else at the fragments' own (first come, first served), so own
+    slots alternate between the two when both wait.  A heartbeat in every slot ahead of a
+    fragment that does not fit beside it starves the tables (bench/sharing.py: no
+    agreement in 900 s at N = 10); the fragments' priority always lets repairs queued
+    first hold back the digest announcements for frames."""
+    if not slot_fill:
+        return control
+    return data
 
 
 def fill_pick(heap: list, live: dict, now: float, mac: NoMac, airtime) -> object | None:
@@ -71,3 +76,28 @@ def fill_pick(heap: list, live: dict, now: float, mac: NoMac, airtime) -> object
         if seen >= FILL_LOOKAHEAD:
             break
     return None
+
+
+def may_commit(sc: Scenario, sharing) -> bool:
+    """The gate to planning (``strategy.commit``): ``"agreed"`` (profile ``paper``) =
+    :meth:`shoal.vehicle.share.Sharing.agreed`, every table held and every member known to
+    have announced the same digest; ``"complete"`` (profile ``shoal``) = every table held.
+
+    ``"complete"`` plans and moves as soon as this vehicle's set is complete and goes on
+    announcing its digest and repairing others' tables while it moves; the plan is a pure
+    function of the set (docs/protocol.md), so every vehicle that completes the same set
+    plans the same.  Two sets differ only when an origin produced two versions (a restart
+    within the epoch): the digests then differ, :func:`watch_conflict` sees it after the
+    commit too and the coordinator opens a new epoch, which stops every vehicle, rescans and
+    replans - the same recovery as before the commit, begun later and from where the
+    vehicles got to.  What it saves is the wait for the announcements (on one shared TDMA
+    medium 2-5 frames, 25-60 s at N = 10)."""
+    if sc.strategy.commit == "complete":
+        return sharing.complete
+    return sharing.agreed()
+
+
+def watch_conflict(sc: Scenario) -> bool:
+    """Whether a committed vehicle still checks its epoch's digests for a conflict (only
+    when it may have committed before the agreement, ``strategy.commit = "complete"``)."""
+    return sc.strategy.commit == "complete"
