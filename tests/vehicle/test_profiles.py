@@ -31,10 +31,11 @@ def test_the_formation_stop_leaves_nobody_behind(tmp_path, seed):
     """Seeds 9 and 12 are Table 1's worst early stops (157 % at seed 12, the root left
     4 m short at seed 9): with the formation-wide stop every pair is within the paper's
     consensus bounds, and t_cvg is the last vehicle's (last) arrival."""
-    per_link = "channel.collisions=none"  # the seeds were found on the per-link channel
+    # the seeds were found on the per-link channel, planning after the digest agreement
+    found = ("channel.collisions=none", "strategy.commit=agreed")
     _, early, _ = run(tmp_path, "early", seed, "strategy.controller=consensus",
-                      "strategy.consensus_stop=early", per_link)
-    code, fair, _ = run(tmp_path, "fair", seed, "strategy.controller=consensus", per_link)
+                      "strategy.consensus_stop=early", *found)
+    code, fair, _ = run(tmp_path, "fair", seed, "strategy.controller=consensus", *found)
     assert early["metrics"]["max_rel_distance_error"] > PAPER_CONSENSUS[0]
     assert code == 0 and fair["converged"]
     m = fair["metrics"]

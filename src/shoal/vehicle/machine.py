@@ -112,7 +112,6 @@ class Vehicle(Coordination):
         self._last_hb = -1e18  # when a heartbeat was last queued
         self._gap: tuple[int, float] = (-1, 0.0)  # (roster size, least heartbeat spacing)
         self._retx = SHARE_RETX
-        self._tab_since_hb = False  # a fragment went out after the last heartbeat
         self._last: dict[str, float] = {}
         self._joiners: set[int] = set()
         self._seen_joins: set[tuple[int, int]] = set()
@@ -184,7 +183,6 @@ class Vehicle(Coordination):
             self.counters[f"tx_packets_{phase}"] += 1
             self.counters[f"tx_bytes_{phase}"] += len(payload)
             self.counters[f"tx_{kind}"] += 1
-            self._tab_since_hb = kind == "tab" or (kind != "hb" and self._tab_since_hb)
             if kind == "tab" and self.sharing is not None:
                 try:
                     f = ac.decode(payload)
@@ -483,8 +481,7 @@ class Vehicle(Coordination):
             if name == "hbsoon" and self.now < self._last_hb + gap:
                 self._timer("hbsoon", self._last_hb + gap)  # too soon for the air: later
                 return
-            self._send(self._heartbeat(), pace.hb_prio(self.txq.fill, self._tab_since_hb,
-                                                       CONTROL, DATA), "hb")
+            self._send(self._heartbeat(), pace.hb_prio(self.txq.fill, CONTROL, DATA), "hb")
             self._last_hb = self.now
             if name == "hb":
                 hb = self.sc.strategy.heartbeat_s

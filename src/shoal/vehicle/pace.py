@@ -47,17 +47,14 @@ def hb_gap(sc: Scenario, mac: NoMac, medium_cost: float, guard: float) -> float:
     return HB_DUTY * guard * medium_cost
 
 
-def hb_prio(slot_fill: bool, tab_since_hb: bool, control: int, data: int) -> int:
+def hb_prio(slot_fill: bool, control: int, data: int) -> int:
     """The queue priority of a heartbeat: ``control`` (ahead of every table fragment) under
-    the duty rule.  Under ``"slot"``: ahead of the fragments only if a fragment went out
-    since the last heartbeat, else at the fragments' own (first come, first served), so own
-    slots alternate between the two when both wait.  A heartbeat in every slot ahead of a
-    fragment that does not fit beside it starves the tables (bench/sharing.py: no
-    agreement in 900 s at N = 10); the fragments' priority always lets repairs queued
-    first hold back the digest announcements for frames."""
-    if not slot_fill:
-        return control
-    return data
+    the duty rule; under ``"slot"`` the fragments' own (first come, first served).  A
+    heartbeat in every slot ahead of a fragment that does not fit beside it starves the
+    tables (bench/sharing.py: no agreement in 900 s at N = 10); a heartbeat sent ahead only
+    every other slot let a heartbeat and a short fragment overtake a full fragment for
+    frames on end (a two-fragment table completed after 90 s)."""
+    return data if slot_fill else control
 
 
 def fill_pick(heap: list, live: dict, now: float, mac: NoMac, airtime) -> object | None:
