@@ -3,6 +3,8 @@
     python bench/digests.py                      # print a table of digests
     python bench/digests.py --save bench/digests.json
     python bench/digests.py --check bench/digests.json   # exit 1 naming what changed
+    python bench/digests.py --set strategy.profile=paper --check bench/digests-paper.json \
+        --without-key scenario.strategy.share_pace --without-key scenario.strategy.commit
 
 Each run is ``shoal run NAME --inproc --seed S`` in its own process; the digest
 is the SHA-256 of its ``summary.json`` without the wall-clock keys
@@ -39,7 +41,16 @@ def _key(case) -> str:
     return f"{case[0]}:{case[1]}" + (f"+{case[2]}" if len(case) > 2 else "")
 
 
-def digest(name: str, seed: int, sets: list[str], faults=()) -> tuple[str, dict]:
+def _drop(s: dict, dotted: str) -> None:
+    """Remove key ``a.b.c`` from the summary, if present."""
+    *path, last = dotted.split(".")
+    for k in path:
+        s = s.get(k) if isinstance(s, dict) else None
+    if isinstance(s, dict):
+        s.pop(last, None)
+
+
+def digest(name: str, seed: int, sets: list[str], faults=(), without=()) -> tuple[str, dict]:
     with tempfile.TemporaryDirectory() as tmp:
         argv = [sys.executable, "-m", "shoal.launch.cli", "run", name, "--inproc",
                 "--progress", "never", "--seed", str(seed), "--out", tmp]
@@ -52,6 +63,8 @@ def digest(name: str, seed: int, sets: list[str], faults=()) -> tuple[str, dict]
         except (OSError, json.JSONDecodeError):
             return f"no-summary(exit {r.returncode})", {}
     s = sm.without_wall_clock(s)
+    for k in without:
+        _drop(s, k)
     text = json.dumps(s, sort_keys=True, separators=(",", ":")).replace(tmp, "OUT")
     return hashlib.sha256(text.encode()).hexdigest()[:16], s
 
@@ -63,10 +76,13 @@ def main(argv=None) -> int:
     ap.add_argument("--check", type=Path)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--set", action="append", default=[], dest="sets")
+    ap.add_argument("--without-key", action="append", default=[], dest="without",
+                    metavar="A.B.C", help="leave this summary key out of the digest (a switch "
+                    "added since the digests were saved, e.g. scenario.strategy.commit)")
     a = ap.parse_args(argv)
     cases = [(n.split(":")[0], int(n.split(":")[1])) for n in a.names] or CASES
     with ThreadPoolExecutor(a.jobs) as pool:
-        out = list(pool.map(lambda c: digest(c[0], c[1], a.sets, _faults(c)), cases))
+        out = list(pool.map(lambda c: digest(c[0], c[1], a.sets, _faults(c), a.without), cases))
     got = {_key(c): d for c, (d, _) in zip(cases, out)}
     want = json.loads(a.check.read_text()) if a.check else {}
     bad = 0
