@@ -27,13 +27,14 @@ import math
 import sys
 from pathlib import Path
 
+import msgspec
 import numpy as np
 
+from shoal import exitcodes
 from shoal.assign import METHODS, Plan, plan
 from shoal.geometry import count_crossings
 from shoal.pattern import make_pattern
 
-EXIT_BAD_INPUT = 2
 #: crossings counted at most (10^5 vehicles' TOLC legs cross ~6.6 x 10^7 times: counting
 #: them all takes minutes, the plan itself 0.2 s)
 CROSSINGS_LIMIT = 10_000
@@ -198,10 +199,18 @@ def main(args: argparse.Namespace) -> int:
         result = plan(ids, points, pattern, args.assign, crossings=False)
     except ValueError as e:          # PositionsError and the core's named errors
         print(f"shoal plan: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    json.dump(plan_json(result, points, args.pattern, args.d_e, args.phi_e,
-                        args.crossings_limit),
-              sys.stdout,
-              indent=args.indent)
-    sys.stdout.write("\n")
-    return 0
+        return exitcodes.INPUT
+    doc = plan_json(result, points, args.pattern, args.d_e, args.phi_e, args.crossings_limit)
+    sys.stdout.write(encode(doc, args.indent) + "\n")
+    return exitcodes.OK
+
+
+def encode(doc: dict, indent: int | None = None) -> str:
+    """The printed JSON, compact (``--indent``: pretty), in one write.  msgspec's encoder:
+    ``json.dump`` streamed ~36 small writes per vehicle through the pure-Python encoder (16
+    of 20 s at 10^5 vehicles) and even ``json.dumps`` takes 0.9 s there, msgspec 0.08 s; the
+    same document (keys, order, values: floats round-trip exactly)."""
+    data = msgspec.json.encode(doc)
+    if indent is not None:
+        data = msgspec.json.format(data, indent=indent)
+    return data.decode()

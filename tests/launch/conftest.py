@@ -15,7 +15,7 @@ SHOAL = (sys.executable, "-m", "shoal.launch.cli")
 
 
 def pyramid_xy(n: int, d_e: float, phi_e_deg: float) -> tuple[np.ndarray, list]:
-    """Independent pyramid (DESIGN.md §4) for the synthetic run: slots and parent ords."""
+    """Independent pyramid (docs/design.md §4) for the synthetic run: slots and parent ords."""
     phi = math.radians(phi_e_deg)
     xy, parent = [], []
     layer = 1
@@ -102,7 +102,7 @@ class Synthetic:
         return [(k, m) for _, k, m in out]
 
     def state(self):
-        from shoal.launch.state import RunState
+        from shoal.launch.analysis.state import RunState
 
         st = RunState(RUN, self.n)
         for who in ["world"] + [f"agent/{v}" for v in self.ids]:

@@ -15,13 +15,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from shoal.world.channel import AcousticChannel
 
 from shoal import wire
 from shoal.rng import stream
 from shoal.scenario import Scenario
 from shoal.vehicle.host import Host
 from shoal.vehicle.machine import Vehicle
+from shoal.world.channel import AcousticChannel
 
 BLOCK_S = 0.5
 

@@ -1,7 +1,7 @@
 """``shoal report DIR``: re-render ``trajectories.png`` and the Table-1 table of a run.
 
 Reads ``DIR/summary.json`` and, when present, ``DIR/run.mcap`` (replayed into a
-:class:`~shoal.launch.state.RunState` for the actual paths and phase timelines), without
+:class:`~shoal.launch.analysis.state.RunState` for the actual paths and phase timelines), without
 rerunning anything.  The picture is the paper's Fig. 6 view: initial points (red), obstacles
 (blue), destinations (black rings, the leader's ring holding a red point), the straight
 TOLC legs start -> slot (red lines), the actual truth paths (grey), their ADWCC / consensus
@@ -16,8 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import recorder
-from .state import RunState
+from shoal import exitcodes
+from shoal.launch.analysis import recorder
+from shoal.launch.analysis.state import RunState
 
 LOOP_PHASES = ("adwcc", "consensus")
 
@@ -107,51 +108,51 @@ def _draw_obstacles(ax, scenario: dict) -> None:
                                  label=label))
 
 
-def render_trajectories(summary: dict, state: RunState | None, path: Path) -> Path:
-    """Write the Fig. 6 view of a run to ``path`` (PNG)."""
-    import matplotlib
+class _Once:
+    """A legend label the first time a key is drawn, None after (one entry per kind)."""
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    def __init__(self) -> None:
+        self.seen: set[str] = set()
 
-    fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
-    _draw_obstacles(ax, summary.get("scenario", {}))
-    vehicles = summary.get("vehicles", [])
-    first = dict.fromkeys(("tolc", "path", "loop", "ring", "stop", "edge"), True)
+    def __call__(self, key: str, text: str) -> str | None:
+        if key in self.seen:
+            return None
+        self.seen.add(key)
+        return text
 
-    def once(key: str, text: str) -> str | None:
-        if first[key]:
-            first[key] = False
-            return text
-        return None
 
-    for v in vehicles:
-        start, slot = v.get("start"), v.get("slot")
-        if start is not None and slot is not None:
-            ax.plot([start[0], slot[0]], [start[1], slot[1]], "-", color="red", lw=1.0,
-                    alpha=0.8, label=once("tolc", "TOLC leg (start -> slot)"))
-        if slot is not None:
-            ax.plot(*slot, "o", ms=14, mfc="none", mec="black", mew=1.5,
-                    label=once("ring", "destination"))
-        if state is not None and v["id"] in state.tracks:
-            tr = state.track_array(v["id"])
-            ax.plot(tr[:, 1], tr[:, 2], "-", color="0.35", lw=1.0,
-                    label=once("path", "actual path"))
-            loop = _loop_masks(state, v["id"], tr[:, 0])
-            if loop.any():
-                seg = np.where(loop, tr[:, 1], np.nan), np.where(loop, tr[:, 2], np.nan)
-                ax.plot(*seg, "--", color="tab:green", lw=2.0,
-                        label=once("loop", "ADWCC / consensus loops"))
-                k = int(np.argmax(loop))
-                ax.plot(tr[k, 1], tr[k, 2], "o", ms=11, mfc="none", mec="gold", mew=2,
-                        label=once("stop", "hampered (switch to loops)"))
-        elif v.get("final") is not None and start is not None:
-            ax.plot([start[0], v["final"][0]], [start[1], v["final"][1]], ":", color="0.35")
-        if start is not None:
-            ax.annotate(str(v["id"]), start[:2], textcoords="offset points", xytext=(4, 4),
-                        fontsize=8, color="darkred")
+def _draw_vehicle(ax, v: dict, state: RunState | None, once: _Once) -> None:
+    """One vehicle: its TOLC leg, destination ring, actual path (loops marked), its id."""
+    start, slot = v.get("start"), v.get("slot")
+    if start is not None and slot is not None:
+        ax.plot([start[0], slot[0]], [start[1], slot[1]], "-", color="red", lw=1.0,
+                alpha=0.8, label=once("tolc", "TOLC leg (start -> slot)"))
+    if slot is not None:
+        ax.plot(*slot, "o", ms=14, mfc="none", mec="black", mew=1.5,
+                label=once("ring", "destination"))
+    if state is not None and v["id"] in state.tracks:
+        tr = state.track_array(v["id"])
+        ax.plot(tr[:, 1], tr[:, 2], "-", color="0.35", lw=1.0,
+                label=once("path", "actual path"))
+        loop = _loop_masks(state, v["id"], tr[:, 0])
+        if loop.any():
+            seg = np.where(loop, tr[:, 1], np.nan), np.where(loop, tr[:, 2], np.nan)
+            ax.plot(*seg, "--", color="tab:green", lw=2.0,
+                    label=once("loop", "ADWCC / consensus loops"))
+            k = int(np.argmax(loop))
+            ax.plot(tr[k, 1], tr[k, 2], "o", ms=11, mfc="none", mec="gold", mew=2,
+                    label=once("stop", "hampered (switch to loops)"))
+    elif v.get("final") is not None and start is not None:
+        ax.plot([start[0], v["final"][0]], [start[1], v["final"][1]], ":", color="0.35")
+    if start is not None:
+        ax.annotate(str(v["id"]), start[:2], textcoords="offset points", xytext=(4, 4),
+                    fontsize=8, color="darkred")
+
+
+def _draw_formation(ax, vehicles: list[dict], once: _Once) -> None:
+    """The achieved pyramid (each child to its parent, final truth), starts, finals, leader."""
     by_id = {v["id"]: v for v in vehicles}
-    for v in vehicles:  # the achieved pyramid: each child to its parent, final truth
+    for v in vehicles:
         par = by_id.get(v.get("parent_id"))
         if par is not None and v.get("final") and par.get("final"):
             ax.plot([v["final"][0], par["final"][0]], [v["final"][1], par["final"][1]], "-",
@@ -166,6 +167,22 @@ def render_trajectories(summary: dict, state: RunState | None, path: Path) -> Pa
     if leader is not None:
         ax.plot(*leader["slot"], "o", color="red", ms=6)
         ax.plot(*leader["slot"], "*", color="red", ms=12, label=f"leader (vehicle {leader['id']})")
+
+
+def render_trajectories(summary: dict, state: RunState | None, path: Path) -> Path:
+    """Write the Fig. 6 view of a run to ``path`` (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 8), dpi=110)
+    _draw_obstacles(ax, summary.get("scenario", {}))
+    vehicles = summary.get("vehicles", [])
+    once = _Once()
+    for v in vehicles:
+        _draw_vehicle(ax, v, state, once)
+    _draw_formation(ax, vehicles, once)
     m = summary.get("metrics", {})
     sc = summary.get("scenario", {})
     ax.set_title(f"{sc.get('name', '')}  {summary.get('controller', '')}/"
@@ -193,7 +210,7 @@ def render_dir(directory: Path, video: bool = False) -> tuple[dict, RunState | N
         state = replay(mcap_path, summary.get("run", ""), len(summary.get("vehicles", [])))
     render_trajectories(summary, state, directory / "trajectories.png")
     if video and state is not None:
-        from . import video as vid
+        from shoal.launch.analysis import video as vid
 
         vid.write(directory / "replay.mp4", summary, state)
     return summary, state
@@ -208,16 +225,16 @@ def add_arguments(p) -> None:
 
 def render_sweep(directory: Path) -> int:
     """A sweep directory (holds results.csv): re-render its figures, print its table."""
-    from . import plots, results, sweep
+    from shoal.launch.analysis import plots, results
 
     try:
         made = plots.render(directory)
     except (ValueError, KeyError, OSError) as e:
         print(f"error: cannot render {directory}: {e}", file=sys.stderr)
-        return 1
-    print(sweep.summarise(results.read(directory / "results.csv")))
+        return exitcodes.FAIL
+    print(results.summarise(results.read(directory / "results.csv")))
     print(f"wrote {len(made)} figures in {directory / 'plots'}")
-    return 0
+    return exitcodes.OK
 
 
 def main(args) -> int:
@@ -227,12 +244,12 @@ def main(args) -> int:
     if not (directory / "summary.json").is_file():
         print(f"error: {directory} has no summary.json (not a run directory) and no "
               f"results.csv (not a sweep directory)", file=sys.stderr)
-        return 2
+        return exitcodes.INPUT
     try:
         summary, _ = render_dir(directory, video=args.video)
     except (ValueError, KeyError, OSError) as e:
         print(f"error: cannot render {directory}: {e}", file=sys.stderr)
-        return 1
+        return exitcodes.FAIL
     print(table(summary))
     print(f"wrote {directory / 'trajectories.png'}")
-    return 0
+    return exitcodes.OK
