@@ -80,7 +80,10 @@ def may_commit(sc: Scenario, sharing) -> bool:
     :meth:`shoal.vehicle.share.Sharing.agreed`, every table held and every member known to
     have announced the same digest; ``"complete"`` (profile ``shoal``) = every table held.
 
-    ``"complete"`` plans and moves as soon as this vehicle's set is complete and goes on
+    ``"complete"`` plans and moves as soon as this vehicle's set is complete - unless a
+    member already announced another digest (a conflict known at completion: a restarted
+    vehicle rejoining an epoch whose members planned long ago completes its set with its
+    new table and hears their older digest; it must not plan, tests/faults) - and goes on
     announcing its digest and repairing others' tables while it moves; the plan is a pure
     function of the set (docs/protocol.md), so every vehicle that completes the same set
     plans the same.  Two sets differ only when an origin produced two versions (a restart
@@ -90,7 +93,7 @@ def may_commit(sc: Scenario, sharing) -> bool:
     vehicles got to.  What it saves is the wait for the announcements (on one shared TDMA
     medium 2-5 frames, 25-60 s at N = 10)."""
     if sc.strategy.commit == "complete":
-        return sharing.complete
+        return sharing.complete and not sharing.conflict()
     return sharing.agreed()
 
 
