@@ -130,8 +130,11 @@ class Strategy(_S):
     share_pace: Literal["duty", "slot"] = "slot"
     #: the gate to planning (shoal.vehicle.pace.may_commit): "agreed" = every table held and
     #: every member known to announce the same digest; "complete" = every table held (the
-    #: announcements go on while moving; a conflict still opens a new epoch)
-    commit: Literal["agreed", "complete"] = "complete"
+    #: announcements go on while moving; a conflict still opens a new epoch).  "agreed" in
+    #: both profiles: "complete" spreads the plans over the sharing tail, and the settle wait
+    #: (counted from the own plan) then let swarm-21 settle on neighbours not yet moved
+    #: (36-76 % distance errors, docs/performance.md "#16")
+    commit: Literal["agreed", "complete"] = "agreed"
 
 
 class Run(_S):
@@ -355,7 +358,7 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "step": "estimate", "stop_rule": "mean", "settle": "adwcc",
                      "outliers": "reject", "scan_motion": "sweep", "rocks": "share",
                      "consensus_stop": "formation", "share_pace": "slot",
-                     "commit": "complete"},
+                     "commit": "agreed"},
         "noise": {"move": "relative"},
     },
     "paper": {

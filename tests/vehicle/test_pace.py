@@ -89,8 +89,8 @@ def test_the_commit_gate_complete_set_against_agreement():
     tabs = tables(3)
     sh = full(1, tabs)
     assert sh.complete and not sh.agreed()  # nobody's digest heard yet
-    complete, _ = make(4, 0)
-    agreed, _ = make(4, 0, strategy={"commit": "agreed"})
+    complete, _ = make(4, 0, strategy={"commit": "complete"})
+    agreed, _ = make(4, 0)  # the default, both profiles
     assert pace.may_commit(complete, sh) and not pace.may_commit(agreed, sh)
     for v in ROSTER[1:]:
         sh.on_heartbeat(v, hb(full(v, tabs)))
@@ -99,7 +99,7 @@ def test_the_commit_gate_complete_set_against_agreement():
 
 @pytest.mark.parametrize("seed", range(3))
 def test_commit_on_the_complete_set_plans_the_same_everywhere(seed):
-    """commit = "complete" (the default) on one shared TDMA medium with loss: every vehicle
+    """commit = "complete" on one shared TDMA medium with loss: every vehicle
     plans the same epoch's same set, and no later than it would after the agreement."""
     times = {}
     for commit in ("complete", "agreed"):

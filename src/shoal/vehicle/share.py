@@ -12,10 +12,11 @@ Safety rules (argued in docs/protocol.md):
   of an origin for an epoch it never replaces it (first complete version wins), so each
   vehicle holds at most one set per epoch and announces at most one digest per epoch.
 * The digest covers the epoch, the roster and every table (quantised as on the wire).
-* :meth:`Sharing.agreed` - the gate to planning under ``strategy.commit = "agreed"`` -
+* :meth:`Sharing.agreed` - the gate to planning under ``strategy.commit = "agreed"`` (the
+  default) -
   needs every roster table *and* evidence that every member announced the same digest:
   heard directly in its heartbeat, or reported in the ``agree`` bitmap of a member that
-  announced that same digest.  Under ``"complete"`` (the default) :attr:`Sharing.complete`
+  announced that same digest.  Under ``"complete"`` (opt-in) :attr:`Sharing.complete`
   is the gate and :meth:`Sharing.conflict` is watched after the commit too
   (:mod:`shoal.vehicle.pace`; what that weakens: docs/protocol.md "Agreement").
 """
