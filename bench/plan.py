@@ -5,7 +5,7 @@
 Random positions (seeded, uniform in a square of side 1.5 * 3.5 * sqrt(N) m) written as the
 JSON ``shoal plan`` reads; each N is timed as a subprocess (``python -m shoal.launch.cli
 plan FILE``: imports, parsing, the plan, the crossing count, the JSON output) and, in this
-process, stage by stage.  ``crossings`` is the printed count (``exact`` false: it stopped
+process, stage by stage (``doc``: the printed document, its own crossing count included).  ``crossings`` is the printed count (``exact`` false: it stopped
 at ``--crossings-limit``); with ``--exact-up-to`` N the exact count (limit 0) is also timed
 for sizes up to N.  Wall-clock figures on a shared machine: read them as an order of
 magnitude, take the best of ``--repeat``.
@@ -61,7 +61,7 @@ def stages(path: Path, limit: int) -> dict:
     t["count"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     plan_cmd.encode(plan_cmd.plan_json(res, pts, "pyramid", 3.5, 30.0, limit))
-    t["document"] = time.perf_counter() - t0 - t["count"]  # plan_json counts again
+    t["document"] = time.perf_counter() - t0  # plan_json + encode (it counts again)
     return t
 
 
@@ -71,7 +71,7 @@ def main(argv=None) -> int:
     ap.add_argument("--exact-up-to", type=int, default=0)
     ap.add_argument("--repeat", type=int, default=2)
     a = ap.parse_args(argv)
-    print(f"{'N':>7} {'end-to-end s':>12} {'read':>6} {'plan':>6} {'count':>6} {'json':>6} "
+    print(f"{'N':>7} {'end-to-end s':>12} {'read':>6} {'plan':>6} {'count':>6} {'doc':>6} "
           f"{'crossings':>10} {'exact':>5}  {'exact count (limit 0)':>22}")
     with tempfile.TemporaryDirectory() as tmp:
         for n in (1_000, 10_000, 100_000):

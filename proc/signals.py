@@ -16,6 +16,8 @@ import sys
 import time
 from contextlib import contextmanager
 
+from shoal import exitcodes
+
 
 class StopFlag:
     """Set once by a signal (or by :meth:`set` from any thread); polled by the main loops.
@@ -78,7 +80,7 @@ def main_thread_only(sigs=(signal.SIGTERM, signal.SIGINT)):
 
 def exit_on_term() -> None:
     """Until the process installs its own handler, SIGTERM is a clean ``exit 0``."""
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(exitcodes.OK))
 
 
 def ignore_late_signals() -> None:

@@ -37,8 +37,16 @@ REL_EPS = 1e-9
 CHUNK = 2_000_000
 #: below this many legs the all-pairs check is faster than the grid
 SMALL = 48
-#: count_crossings with a limit: pair checks of the prefix pass, at most, and per chunk
-PREFIX_BUDGET, PREFIX_CHUNK = 20_000_000, 1_000_000
+#: count_crossings with a limit: the grid's cells this many times coarser.  It stops at the
+#: limit, so building the index dominates: at 10^5 vehicles with long TOLC legs the default
+#: cells took 6-11 s to build on the (loaded) test machine, 16x coarser 0.1-0.3 s
+#: (bench/plan.py); below the limit the count is exact with any cell size, only the
+#: candidate pairs are more
+LIMIT_COARSEN = 16.0
+#: ... after a first pass of at most this many pairs (the first legs against all later
+#: ones): where crossings are dense (random spawns at 10^5 vehicles: ~10^8 of them) it
+#: finds the limit before any index is built
+PREFIX_BUDGET, PREFIX_CHUNK = 2_000_000, 1_000_000
 
 
 def _cross(ux, uy, vx, vy):
@@ -125,7 +133,7 @@ class SegmentGrid:
     """Uniform grid over legs; yields de-duplicated candidate pairs (legs sharing a cell)."""
 
     def __init__(self, starts: np.ndarray, goals: np.ndarray, eps: float,
-                 cell: float | None = None):
+                 cell: float | None = None, coarsen: float = 1.0):
         self.starts, self.goals, self.eps = starts, goals, eps
         self.n = n = len(starts)
         lo = np.minimum(starts, goals).min(axis=0) - 2 * eps
@@ -134,7 +142,7 @@ class SegmentGrid:
             span = np.maximum(np.maximum(starts, goals).max(axis=0) + 2 * eps - lo, 1e-300)
             spacing = math.sqrt(float(span[0] * span[1]) / n) if n else 1.0
             mean_len = float(np.mean(np.hypot(*(goals - starts).T))) if n else 0.0
-            cell = max(spacing, mean_len / 64.0, float(span.max()) / 4096.0, 1e-12)
+            cell = coarsen * max(spacing, mean_len / 64.0, float(span.max()) / 4096.0, 1e-12)
         self.h = cell
         seg, cx, cy = self._rasterise()
         self.ny = int(cy.max()) + 1 if len(cy) else 1
@@ -231,7 +239,7 @@ def crossing_pairs(starts: np.ndarray, goals: np.ndarray, dirty: np.ndarray | No
     return np.concatenate(found_i), np.concatenate(found_j)
 
 
-def _candidates(s, g, dirty, eps, grid):
+def _candidates(s, g, dirty, eps, grid, coarsen: float = 1.0):
     n = len(s)
     if n < 2:
         return
@@ -242,7 +250,7 @@ def _candidates(s, g, dirty, eps, grid):
             i, j = i[keep], j[keep]
         yield i, j
         return
-    yield from SegmentGrid(s, g, eps).pairs(dirty)
+    yield from SegmentGrid(s, g, eps, coarsen=coarsen).pairs(dirty)
 
 
 def count_crossings(starts: np.ndarray, goals: np.ndarray, grid: bool | None = None,
@@ -261,7 +269,7 @@ def count_crossings(starts: np.ndarray, goals: np.ndarray, grid: bool | None = N
     if limit is not None and _prefix_reaches(s, g, eps, limit):
         return int(limit)
     total = 0
-    for i, j in _candidates(s, g, None, eps, grid):
+    for i, j in _candidates(s, g, None, eps, grid, LIMIT_COARSEN if limit else 1.0):
         total += int(np.count_nonzero(legs_cross(s[i], g[i], s[j], g[j], eps)))
         if limit is not None and total >= limit:
             return int(limit)
@@ -270,8 +278,8 @@ def count_crossings(starts: np.ndarray, goals: np.ndarray, grid: bool | None = N
 
 def _prefix_reaches(s, g, eps, limit: int, budget: int = PREFIX_BUDGET) -> bool:
     """Do the first legs, each checked against all later ones (at most ``budget`` pair
-    checks), cross ``limit`` times already?  Where crossings are dense (long TOLC legs
-    at 10^5 vehicles) this answers in a fraction of a second, before the grid is built."""
+    checks, each pair once), cross ``limit`` times already?  Where crossings are dense this
+    answers in a fraction of a second, before the grid is built."""
     n, found, done, i = len(s), 0, 0, 0
     chunk = PREFIX_CHUNK // 16  # grows: a dense plan reaches ``limit`` in the first rows
     while i < n - 1 and done < budget:

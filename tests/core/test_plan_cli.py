@@ -162,3 +162,26 @@ def test_dash_reads_standard_input(capsys, monkeypatch):
     monkeypatch.setattr(sys, "stdin", io.StringIO(text))
     code, out, _ = run(capsys, "plan", "-")
     assert code == 0 and out == run(capsys, "plan", EXAMPLES / "positions-10.csv")[1]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_fast_json_path_reads_what_the_checking_path_reads(seed):
+    """plan._fast_json (one msgspec pass) and the per-entry checks agree on valid input
+    (ints and floats mixed, extra keys, any id order); on anything else it steps aside."""
+    from shoal.launch import plan as plan_cmd
+
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 60))
+    ids = rng.permutation(np.arange(1, 10 * n + 1))[:n]
+    xy = rng.normal(0, 50, (n, 2))
+    doc = [{"id": int(v), "x": float(x) if k % 3 else int(x), "y": float(y), "note": k}
+           for k, (v, (x, y)) in enumerate(zip(ids, xy, strict=True))]
+    text = json.dumps(doc)
+    fast = plan_cmd._fast_json(text)
+    rows = plan_cmd._rows_from_json(text)
+    assert fast is not None
+    assert fast[0] == [int(r[0]) for r in rows] == [int(v) for v in ids]
+    assert np.array_equal(fast[1], np.array([(float(r[1]), float(r[2])) for r in rows]))
+    for bad in ('[{"id": 1, "x": "2", "y": 0}]', '[{"id": 0, "x": 1, "y": 0}]',
+                '[{"id": 1, "x": 1, "y": 0}, {"id": 1, "x": 2, "y": 0}]', "[]"):
+        assert plan_cmd._fast_json(bad) is None
