@@ -29,9 +29,15 @@ from shoal.launch import plan as plan_cmd
 from shoal.pattern import make_pattern
 
 
-def positions(n: int, seed: int = 1) -> np.ndarray:
+def positions(n: int, kind: str = "random", seed: int = 1) -> np.ndarray:
+    """``random``: uniform in a square (dense crossings: the first pass finds the limit);
+    ``near``: the pattern's own slots plus 0.5 m noise (TOLC still sends many vehicles far:
+    sparser crossings, long legs - the grid decides)."""
+    rng = np.random.default_rng(seed)
+    if kind == "near":
+        return make_pattern("pyramid", 3.5, 30.0).slots(n).xy + rng.normal(0, 0.5, (n, 2))
     side = 1.5 * 3.5 * np.sqrt(n)
-    return np.random.default_rng(seed).uniform(-side / 2, side / 2, (n, 2))
+    return rng.uniform(-side / 2, side / 2, (n, 2))
 
 
 def write(path: Path, p: np.ndarray) -> None:
@@ -70,13 +76,14 @@ def main(argv=None) -> int:
     ap.add_argument("--limit", type=int, default=plan_cmd.CROSSINGS_LIMIT)
     ap.add_argument("--exact-up-to", type=int, default=0)
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--kinds", default="random,near", help="spawn kinds (random, near)")
     a = ap.parse_args(argv)
-    print(f"{'N':>7} {'end-to-end s':>12} {'read':>6} {'plan':>6} {'count':>6} {'doc':>6} "
+    print(f"{'kind':<7} {'N':>7} {'end-to-end s':>12} {'read':>6} {'plan':>6} {'count':>6} {'doc':>6} "
           f"{'crossings':>10} {'exact':>5}  {'exact count (limit 0)':>22}")
     with tempfile.TemporaryDirectory() as tmp:
-        for n in (1_000, 10_000, 100_000):
-            path = Path(tmp) / f"pos-{n}.json"
-            write(path, positions(n))
+        for kind, n in ((k, n) for k in a.kinds.split(",") for n in (1_000, 10_000, 100_000)):
+            path = Path(tmp) / f"pos-{kind}-{n}.json"
+            write(path, positions(n, kind))
             best, out = min((end_to_end(path, a.limit) for _ in range(a.repeat)),
                             key=lambda x: x[0])
             st = stages(path, a.limit)
@@ -85,7 +92,7 @@ def main(argv=None) -> int:
                 t0 = time.perf_counter()
                 _, full = end_to_end(path, 0)
                 exact = f"{full['crossings']} in {time.perf_counter() - t0:.2f} s"
-            print(f"{n:>7} {best:>12.2f} {st['read']:>6.2f} {st['plan']:>6.2f} "
+            print(f"{kind:<7} {n:>7} {best:>12.2f} {st['read']:>6.2f} {st['plan']:>6.2f} "
                   f"{st['count']:>6.2f} {st['document']:>6.2f} {out['crossings']:>10} "
                   f"{str(out['crossings_exact']).lower():>5}  {exact:>22}")
     return 0

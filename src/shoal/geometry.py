@@ -46,7 +46,7 @@ LIMIT_COARSEN = 16.0
 #: ... after a first pass of at most this many pairs (the first legs against all later
 #: ones): where crossings are dense (random spawns at 10^5 vehicles: ~10^8 of them) it
 #: finds the limit before any index is built
-PREFIX_BUDGET, PREFIX_CHUNK = 2_000_000, 1_000_000
+PREFIX_BUDGET, PREFIX_CHUNK = 500_000, 1_000_000
 
 
 def _cross(ux, uy, vx, vy):
