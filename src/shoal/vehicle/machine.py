@@ -34,7 +34,7 @@ from shoal.ids import vehicle_ids
 from shoal.scenario import Scenario
 
 from . import acoustic as ac
-from . import rocks
+from . import pace, rocks
 from .coordination import Epochs
 from .events import Event, Publish, RxBatch, RxEvent, SenseEvent, Start, TimerEvent, Transmit
 from .heartbeats import Heartbeats
@@ -67,7 +67,9 @@ class Vehicle:
         self.started = False
         self.note = ""
         self._id_set = frozenset(self.ids)
-        p = self.p = Port(self.vid, rng, TxQueue(sc.channel.bitrate_bps, make_mac(self.vid, sc)),
+        mac = make_mac(self.vid, sc)
+        p = self.p = Port(self.vid, rng, TxQueue(sc.channel.bitrate_bps, mac,
+                                                 fill=pace.slotted(sc, mac)),
                           self._publish)
         p.roster = self.ids
         self.nav = Navigation(p, sc, self.algo)
@@ -235,11 +237,15 @@ class Vehicle:
 
     def _check_agreement(self) -> None:
         sh = self.sharing
-        if sh is None or self.plan is not None or self.p.phase in ("lost", "rejoin"):
+        if sh is None or self.p.phase in ("lost", "rejoin"):
+            return
+        if self.plan is not None:
+            if pace.watch_conflict(self.sc) and sh.conflict():
+                self.epochs.conflict()  # committed before the agreement: still counts
             return
         if sh.conflict():
             self.epochs.conflict()
-        if sh.agreed():
+        if pace.may_commit(self.sc, sh):
             self._commit()
 
     def _commit(self) -> None:
