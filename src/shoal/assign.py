@@ -27,6 +27,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -46,6 +47,52 @@ from .uncross import uncross
 METHODS = ("tolc", "tolc-uncross", "hungarian", "capt", "bottleneck")
 #: the exact methods build an n x n cost matrix; beyond this they are refused (memory, time)
 EXACT_MAX = 6000
+
+
+@runtime_checkable
+class Assigner(Protocol):
+    """Who takes which slot (docs/plugins.md "Assigner").
+
+    ``assign(starts, slots, keys) -> perm``: ``starts`` (n, 2) the vehicles' positions and
+    ``slots`` (n, 2) the slots, both in the pattern frame (m; +y toward the apex, slot
+    centroid on the vehicles' centroid, eq. 5), vehicles sorted by id, ``keys`` (n,) their
+    ids; ``perm[i]`` is the slot row (ord) of vehicle ``i``: a permutation of ``0..n-1``.
+    Deterministic: a function of its inputs alone (no clock, no global RNG); it must not
+    modify its inputs.  Built in: ``tolc``, ``tolc-uncross``, ``hungarian``, ``capt``,
+    ``bottleneck`` (:class:`BuiltinAssigner`)."""
+
+    def assign(self, starts: np.ndarray, slots: np.ndarray, keys: np.ndarray) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class BuiltinAssigner:
+    """One of :data:`METHODS` as an :class:`Assigner` (the module doc describes them)."""
+
+    name: str
+
+    def assign(self, starts: np.ndarray, slots: np.ndarray, keys: np.ndarray) -> np.ndarray:
+        return _assign(self.name, starts, slots, keys)
+
+
+def tolc(sc=None) -> Assigner:
+    """Factory of the built-in ``tolc`` (the scenario is not needed)."""
+    return BuiltinAssigner("tolc")
+
+
+def tolc_uncross(sc=None) -> Assigner:
+    return BuiltinAssigner("tolc-uncross")
+
+
+def hungarian(sc=None) -> Assigner:
+    return BuiltinAssigner("hungarian")
+
+
+def capt(sc=None) -> Assigner:
+    return BuiltinAssigner("capt")
+
+
+def bottleneck(sc=None) -> Assigner:
+    return BuiltinAssigner("bottleneck")
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,8 +122,8 @@ class Plan:
         return None if p is None else self.id_of_ord[p]
 
 
-def _validate(ids: Sequence[VehicleId], points: np.ndarray, method: str) -> np.ndarray:
-    if method not in METHODS:
+def _validate(ids: Sequence[VehicleId], points: np.ndarray, method: str | None) -> np.ndarray:
+    if method is not None and method not in METHODS:
         raise ValueError(f"unknown assignment method {method!r}; known: {', '.join(METHODS)}")
     p = np.asarray(points, dtype=float)
     if p.ndim != 2 or p.shape[1] != 2:
@@ -193,7 +240,7 @@ def longest_leg_floor(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pat
 
 
 def plan(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pattern,
-         method: str = "tolc", *, crossings: bool = True,
+         method: str | Assigner = "tolc", *, crossings: bool = True,
          offset: tuple[float, float] = (0.0, 0.0)) -> Plan:
     """Place ``pattern`` on ``points`` (eq. 5) and assign slots by ``method`` (module doc).
 
@@ -201,8 +248,11 @@ def plan(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pattern,
     TOLC's long legs it costs more than the assignment itself at 10^5 vehicles.
     ``offset`` (pattern frame, m; a deviation for dead hulls, :mod:`shoal.clearing`) moves
     the slots' centroid off the points' centroid; the assignment is made to the moved slots.
+    ``method``: a built-in name (:data:`METHODS`) or an :class:`Assigner` (a plugin,
+    :mod:`shoal.plugins`, whose answer that module checks).
     """
-    p = _validate(ids, points, method)
+    builtin = isinstance(method, str)
+    p = _validate(ids, points, method if builtin else None)
     off = np.asarray(offset, dtype=float).reshape(2)
     if not np.isfinite(off).all():
         raise ValueError(f"offset must be finite, got {offset}")
@@ -215,7 +265,8 @@ def plan(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pattern,
     slots = pattern.slots(n)
     f = slots.xy - slots.xy.mean(axis=0) + off     # slot centroid on the points' centroid
     ppf = to_pattern_frame(ps, origin, axis)
-    perm_sorted = _assign(method, ppf, f, sorted_ids)
+    perm_sorted = _assign(method, ppf, f, sorted_ids) if builtin or len(p) == 1 \
+        else method.assign(ppf, f, sorted_ids)
     perm = np.empty(n, dtype=np.int64)
     perm[order] = perm_sorted
     slots_in = from_pattern_frame(f, origin, axis)
@@ -240,6 +291,6 @@ def plan(ids: Sequence[VehicleId], points: np.ndarray, pattern: Pattern,
         crossings=count_crossings(ppf, f[perm_sorted]) if crossings else -1,
         total=float(d.sum()),
         longest=float(d.max()),
-        method=method,
+        method=method if builtin else str(getattr(method, "name", type(method).__name__)),
         id_of_ord=tuple(id_of_ord),
     )

@@ -15,15 +15,16 @@ lattice allows, and every child still sits exactly at ``d_e, phi_e`` from its pa
 them is a right end, so all use the right-front parent, which always exists).
 
 ``ord`` numbers the slots from the apex, layer by layer, left to right; ``Slots.xy`` row ``o``
-is slot ``ord = o``.  Patterns are an interface (:class:`Pattern`) so another shape can be
-added: anything with ``slots(n) -> Slots``.
+is slot ``ord = o``.  Patterns are an interface (:class:`Pattern`, docs/plugins.md) so
+another shape can be added: anything with ``slots(n) -> Slots``, named in a scenario's
+``pattern.kind`` (:mod:`shoal.plugins`).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -50,8 +51,17 @@ class Slots:
         return len(self.xy)
 
 
+@runtime_checkable
 class Pattern(Protocol):
-    """A formation shape: ``slots(n)`` for any ``n >= 1``."""
+    """A formation shape (docs/plugins.md "Pattern").
+
+    ``slots(n)`` for any ``n >= 1``: :class:`Slots` of ``n`` finite points (m) in the
+    pattern frame (+y toward the front; the frame's origin and scale are the pattern's own:
+    the plan moves the slots' centroid onto the vehicles' centroid, eq. 5), row = ord, and
+    each slot's parent ord or None.  Deterministic, no clock, no global RNG.  Optional:
+    ``formation_errors(final_xy, ord_of, axis_deg) -> (metrics, per_child)`` for
+    ``summary.json``; without it a run reports the slot errors after a rigid fit
+    (:func:`shoal.metrics.fitted_slot_errors`)."""
 
     def slots(self, n: int) -> Slots: ...
 
@@ -107,3 +117,9 @@ def make_pattern(kind: str, d_e: float, phi_e_deg: float) -> Pattern:
     if not (math.isfinite(phi_e_deg) and 0.0 < phi_e_deg < 90.0):
         raise ValueError(f"phi_e must lie in (0, 90) degrees, got {phi_e_deg!r}")
     return Pyramid(d_e=float(d_e), phi_e=math.radians(phi_e_deg))
+
+
+def pyramid(sc) -> Pyramid:
+    """The ``pattern.kind = "pyramid"`` factory (:mod:`shoal.plugins`): the scenario's
+    ``pattern.d_e`` and ``pattern.phi_e_deg``."""
+    return make_pattern("pyramid", sc.pattern.d_e, sc.pattern.phi_e_deg)

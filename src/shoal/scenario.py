@@ -14,6 +14,8 @@ from typing import Annotated, Any, Literal
 
 import msgspec
 
+from . import plugins
+
 Pos = Annotated[float, msgspec.Meta(gt=0.0, le=1e9)]
 NonNeg = Annotated[float, msgspec.Meta(ge=0.0, le=1e9)]
 Prob = Annotated[float, msgspec.Meta(ge=0.0, le=1.0)]
@@ -66,8 +68,13 @@ class Swarm(_S):
             raise ValueError(f"positions has {len(self.positions)} entries, count is {self.count}")
 
 
+#: a plugin name (docs/plugins.md): built in, an entry point, or "package.module:attr"
+PluginName = Annotated[str, msgspec.Meta(min_length=1, max_length=256)]
+
+
 class Pattern(_S):
-    kind: Literal["pyramid"] = "pyramid"
+    #: "pyramid" (the paper's) or a pattern plugin (shoal.plugins, docs/plugins.md)
+    kind: PluginName = "pyramid"
     d_e: Pos = 3.5
     phi_e_deg: Annotated[float, msgspec.Meta(gt=0.0, lt=90.0)] = 30.0
 
@@ -78,8 +85,10 @@ class Strategy(_S):
     #: defaults written here; "paper" = every switch at the paper's reading.  A switch set
     #: explicitly wins over the profile.
     profile: Literal["paper", "shoal"] = "shoal"
-    controller: Literal["hybrid", "consensus"] = "hybrid"
-    assignment: Literal["tolc", "tolc-uncross", "hungarian", "capt", "bottleneck"] = "tolc"
+    #: "hybrid" | "consensus", or a controller plugin (shoal.plugins, docs/plugins.md)
+    controller: PluginName = "hybrid"
+    #: "tolc" | "tolc-uncross" | "hungarian" | "capt" | "bottleneck", or an assigner plugin
+    assignment: PluginName = "tolc"
     #: ADWCC stopping threshold as a fraction of d_e (Alg. 2 eps_tr)
     eps_tr_frac: Annotated[float, msgspec.Meta(gt=0.0, le=1.0)] = 0.05
     #: "paper": stop when the damped step |e_i| < eps_tr; "bounded": stop when the
@@ -420,8 +429,9 @@ def _check_channel(c: Channel) -> None:
 
 
 def from_dict(data: dict[str, Any]) -> Scenario:
-    """Resolve the profile (:func:`resolve_profile`) and validate a raw table.  Raises
-    :class:`ScenarioError` naming the key."""
+    """Resolve the profile (:func:`resolve_profile`), validate a raw table and load the
+    plugins it names (:func:`shoal.plugins.check`).  Raises :class:`ScenarioError` naming
+    the key."""
     data = resolve_profile(data)
     try:
         s = msgspec.convert(_fill_preset(data), Scenario, strict=False)
@@ -429,6 +439,10 @@ def from_dict(data: dict[str, Any]) -> Scenario:
         key, problem = _key_of(e)
         raise ScenarioError(key, _choices(key, problem)) from None
     _check_channel(s.channel)
+    try:
+        plugins.check(s)
+    except plugins.LoadError as e:
+        raise ScenarioError(e.key, e.problem) from None
     return s
 
 

@@ -29,6 +29,7 @@ from shoal.scenario import Scenario
 
 from . import acoustic as ac
 from . import rocks
+from .controllers import mission
 from .coordination import OPEN_DELAY, Coordination
 from .driver import Driver
 from .events import (
@@ -45,7 +46,7 @@ from .events import (
 )
 from .mac import make_mac
 from .membership import Membership, newer
-from .motion import MotionContext, control_loop, mission
+from .motion import MotionContext, control_loop
 from .planning import Algorithms, EpochPlan, default_algorithms, make_plan
 from .radio import CONTROL, DATA, GUARD, TxQueue
 from .scan import ScanResult, scan

@@ -1,5 +1,7 @@
 """Moving to the slot: transit (Strategy 1 (1)), the ADWCC loop (Alg. 2, Strategy 1 (2)),
-the consensus baseline loop (DESIGN.md §8); escapes and detours are in :mod:`.detour`.
+the consensus baseline loop (DESIGN.md §8); escapes and detours are in :mod:`.detour`, the
+missions that chain them (the controllers ``hybrid`` and ``consensus``, the settle wait and
+the baseline's hold) in :mod:`.controllers`.
 
 All are generator procedures (see :mod:`.primitives`) driven by the machine.
 
@@ -108,7 +110,7 @@ from shoal.graphs import components, pairs_within
 from shoal.ids import vehicle_ids
 from shoal.scenario import Scenario, eps_tr
 
-from .detour import detour, escape
+from .detour import escape
 from .estimate import STUCK_LOOPS, Fixes, Progress, blocked_slot, free_goal, inliers
 from .planning import Algorithms, EpochPlan
 from .primitives import Move, MoveResult, Request, Wait, corridor_blocked, heading_of, unit
@@ -154,6 +156,7 @@ class MotionContext:
     last_error: float | None = None
     last_obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     log: list[str] = field(default_factory=list)
+    failure: str = ""  # why a plugin controller's mission failed (shoal.plugins.guarded)
 
     @property
     def half_width(self) -> float:
@@ -400,84 +403,3 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
     ctx.gave_up = True
     ctx.log.append(f"gave up after {ctx.loops} loops")
     return "gave_up"
-
-
-def hold(ctx: MotionContext) -> Generator[Request, object, None]:
-    """A stopped consensus vehicle (``consensus_stop = "formation"``, module doc): arrived,
-    it scans every ``RECHECK_S`` and returns (to loop again) once the undamped estimate of
-    the same update its loop uses is off by more than ``RESUME_EPS`` x eps_tr."""
-    sc, me = ctx.sc, ctx.me
-    ctx.set_phase("arrived")
-    expected, own_ord = ctx.plan.expected(me), ctx.plan.ord_of[me]
-    valid = {int(v) for v in vehicle_ids(sc.swarm.count)}
-    eps = eps_tr(sc)
-    while True:
-        yield Wait(RECHECK_S)
-        s = yield from loop_scan(ctx, valid, expected, np.zeros(2))
-        seen = _measure(ctx, s)
-        if sc.strategy.outliers == "reject":
-            seen = inliers(seen, expected, OUTLIER_FLOOR * sc.pattern.d_e)
-        if not seen:
-            ctx.log.append("re-check: nobody of the plan in view, hold")
-            continue
-        u = ctx.algo.consensus(own_ord, seen, expected, np.zeros((0, 2)), None,
-                               r=sc.vehicle.length_m, eps_tr=eps, stop_rule=sc.strategy.stop_rule)
-        err = float(np.hypot(*u.error))
-        ctx.log.append(f"re-check: err {err:.3f} sees {list(u.neighbours)}")
-        if err > RESUME_EPS * eps:
-            ctx.log.append(f"re-check: err {err:.3f} sees {list(u.neighbours)}: loop again")
-            return
-
-
-def consensus_mission(ctx: MotionContext) -> Proc:
-    """The baseline: consensus loops from the start; with ``consensus_stop = "formation"``
-    a stop is held and re-checked (:func:`hold`), and the loops resume when it fails."""
-    while True:
-        out = yield from control_loop(ctx, "consensus")
-        if out != "arrived" or ctx.sc.strategy.consensus_stop == "early":
-            return out
-        yield from hold(ctx)
-
-
-def transit_all_s(ctx: MotionContext) -> float:
-    """When the members the settle loop will look at (slots within camera range of mine)
-    should have ended their legs, in s after the plan: their longest leg at ``SETTLE_SPEED``
-    of full speed plus a half turn and a margin."""
-    v, me = ctx.sc.vehicle, np.asarray(ctx.plan.slot[ctx.me], dtype=float)
-    reach = SECTOR_RANGE * ctx.sc.camera.range_m
-    legs = [d for j, (d, _) in ctx.plan.legs.items()
-            if float(np.hypot(*(np.asarray(ctx.plan.slot[j], dtype=float) - me))) <= reach]
-    return max(legs, default=0.0) / (SETTLE_SPEED * v.max_speed) + 180.0 / v.yaw_rate_deg_s \
-        + SETTLE_MARGIN_S
-
-
-def _settle_wait(ctx: MotionContext, t0: float) -> Generator[Request, object, None]:
-    """Wait until the members near my slot should have ended their legs (plan at ``t0``)."""
-    now = yield Wait(0.0)
-    if t0 + transit_all_s(ctx) > now:
-        yield Wait(t0 + transit_all_s(ctx) - now)
-
-
-def mission(ctx: MotionContext) -> Proc:
-    """From the plan to the end: hybrid = transit, then (detour and) ADWCC if hampered, and
-    with ``strategy.settle = "adwcc"`` ADWCC loops once the others should have arrived;
-    consensus = consensus loops from the start."""
-    if ctx.sc.strategy.controller == "consensus":
-        return (yield from consensus_mission(ctx))
-    t0 = yield Wait(0.0)
-    out = yield from transit(ctx)
-    if out == "arrived":
-        if ctx.sc.strategy.settle != "adwcc":
-            return out
-        ctx.set_phase("adwcc")
-        yield from _settle_wait(ctx, t0)
-        return (yield from control_loop(ctx, "adwcc"))
-    if ctx.sc.strategy.hampered == "detour":
-        yield from detour(ctx)
-        ctx.set_phase("adwcc")
-    if ctx.member_stops and ctx.sc.strategy.settle == "adwcc":
-        # stopped by a member's hull, most likely still on its leg: loop once the legs near
-        # are over, as an unhampered vehicle does (a loop among moving neighbours stops on
-        # where they were)
-        yield from _settle_wait(ctx, t0)
-    return (yield from control_loop(ctx, "adwcc"))

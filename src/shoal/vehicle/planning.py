@@ -36,6 +36,7 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 
+from shoal import plugins
 from shoal.clearing import clear_offset
 from shoal.scenario import Scenario
 from shoal.tolc import to_pattern_frame
@@ -155,15 +156,15 @@ def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epo
     members = tuple(v for v in roster if v in sol.positions)
     unplaced = tuple(v for v in roster if v not in sol.positions)
     pts = np.array([sol.positions[v] for v in members], dtype=float).reshape(-1, 2)
-    pat = algo.make_pattern(sc.pattern.kind, sc.pattern.d_e, sc.pattern.phi_e_deg)
-    p = algo.plan(list(members), pts, pat, sc.strategy.assignment)
+    pat, method = _algorithms(algo, sc)
+    p = algo.plan(list(members), pts, pat, method)
     hulls = {int(v): tuple(float(c) for c in xy) for v, xy in sorted(sol.positions.items())
              if int(v) not in members}
     rock = rocks.common_points({v: parts[v][1] for v in members}, sol.positions)
     off, rock = _clear(p, np.array(list(hulls.values()), dtype=float).reshape(-1, 2), rock,
                        hull_clearance(sc), rocks.max_shift(sc.pattern.d_e))
     if off is not None:
-        p = algo.plan(list(members), pts, pat, sc.strategy.assignment, offset=off)
+        p = algo.plan(list(members), pts, pat, method, offset=off)
     slot = {v: tuple(float(c) for c in p.slot_of(v)) for v in members}
     return EpochPlan(
         epoch=epoch, digest=digest, members=members, unplaced=unplaced,
@@ -173,6 +174,17 @@ def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epo
         legs={v: (float(p.legs[v][0]), float(p.legs[v][1])) for v in members},
         hulls=hulls, rocks=tuple((float(x), float(y)) for x, y in rock),
         offset=off or (0.0, 0.0))
+
+
+def _algorithms(algo: Algorithms, sc: Scenario):
+    """(pattern, assignment method) of ``sc``: the bundle's for the built-in pyramid and
+    methods (unchanged), the plugins' otherwise (:mod:`shoal.plugins`; their answers are
+    checked there and a broken one raises ``PluginError``)."""
+    res = plugins.resolve(sc)
+    kind, asg = sc.pattern.kind, sc.strategy.assignment
+    pat = algo.make_pattern(kind, sc.pattern.d_e, sc.pattern.phi_e_deg) \
+        if kind in plugins.BUILTIN["pattern.kind"] else res.pattern
+    return pat, asg if asg in plugins.BUILTIN["strategy.assignment"] else res.assigner
 
 
 def _clear(p, dead: np.ndarray, rock: np.ndarray, clearance: float, shift: float):

@@ -1,0 +1,266 @@
+"""Controllers: a vehicle's mission after planning (docs/plugins.md "Controller").
+
+A :class:`Controller` turns the plan into autopilot primitives: ``mission(ctx)`` is a
+generator procedure (:mod:`.primitives`: ``Turn``, ``Snap``, ``Sweep``, ``Move``, ``Wait``)
+driven by the machine from the plan to the end, returning "arrived" or "gave_up".  It reads
+only :class:`.motion.MotionContext` (the plan, the scenario, the compass, the dead-reckoned
+position) and the answers to its requests (camera frames, autopilot reports, sim time).
+``strategy.controller`` names it (:mod:`shoal.plugins`); the built-ins are
+
+* ``hybrid`` (:class:`Hybrid`, the paper's Strategy 1): transit, then (detour and) ADWCC
+  if hampered, and with ``strategy.settle = "adwcc"`` ADWCC loops once the others should
+  have arrived (:mod:`.motion` has the readings);
+* ``consensus`` (:class:`Consensus`, the baseline): consensus loops from the start; with
+  ``strategy.consensus_stop = "formation"`` a stop is held and re-checked (:func:`hold`).
+
+:class:`LoopController` is the short way to write one: the loop (scan, measure, move, hold)
+is done for it and it decides only the step from a :class:`Sighting` - the inputs ADWCC
+gets: relative sightings by ord, the plan's expected vectors, obstacle vectors.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator, Mapping
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from shoal import plugins
+from shoal.ids import vehicle_ids
+from shoal.scenario import eps_tr
+
+from .detour import detour
+from .estimate import inliers
+from .motion import (
+    FAR_EPS,
+    OUTLIER_FLOOR,
+    RECHECK_S,
+    RESUME_EPS,
+    SECTOR_RANGE,
+    SETTLE_MARGIN_S,
+    SETTLE_SPEED,
+    MotionContext,
+    Proc,
+    _measure,
+    control_loop,
+    loop_scan,
+    obstacle_vectors,
+    transit,
+    with_hulls,
+)
+from .primitives import Move, MoveResult, Request, Wait, heading_of
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """``mission(ctx) -> Generator[Request, object, str]`` (module doc, docs/plugins.md)."""
+
+    def mission(self, ctx: MotionContext) -> Proc: ...
+
+
+def mission(ctx: MotionContext) -> Proc:
+    """The mission of the scenario's controller (built-in or plugin, :mod:`shoal.plugins`)."""
+    return plugins.resolve(ctx.sc).controller.mission(ctx)
+
+
+def hold(ctx: MotionContext) -> Generator[Request, object, None]:
+    """A stopped consensus vehicle (``consensus_stop = "formation"``, :mod:`.motion` doc):
+    arrived, it scans every ``RECHECK_S`` and returns (to loop again) once the undamped
+    estimate of the same update its loop uses is off by more than ``RESUME_EPS`` x eps_tr."""
+    sc, me = ctx.sc, ctx.me
+    ctx.set_phase("arrived")
+    expected, own_ord = ctx.plan.expected(me), ctx.plan.ord_of[me]
+    valid = {int(v) for v in vehicle_ids(sc.swarm.count)}
+    eps = eps_tr(sc)
+    while True:
+        yield Wait(RECHECK_S)
+        s = yield from loop_scan(ctx, valid, expected, np.zeros(2))
+        seen = _measure(ctx, s)
+        if sc.strategy.outliers == "reject":
+            seen = inliers(seen, expected, OUTLIER_FLOOR * sc.pattern.d_e)
+        if not seen:
+            ctx.log.append("re-check: nobody of the plan in view, hold")
+            continue
+        u = ctx.algo.consensus(own_ord, seen, expected, np.zeros((0, 2)), None,
+                               r=sc.vehicle.length_m, eps_tr=eps, stop_rule=sc.strategy.stop_rule)
+        err = float(np.hypot(*u.error))
+        ctx.log.append(f"re-check: err {err:.3f} sees {list(u.neighbours)}")
+        if err > RESUME_EPS * eps:
+            ctx.log.append(f"re-check: err {err:.3f} sees {list(u.neighbours)}: loop again")
+            return
+
+
+def transit_all_s(ctx: MotionContext) -> float:
+    """When the members the settle loop will look at (slots within camera range of mine)
+    should have ended their legs, in s after the plan: their longest leg at ``SETTLE_SPEED``
+    of full speed plus a half turn and a margin."""
+    v, me = ctx.sc.vehicle, np.asarray(ctx.plan.slot[ctx.me], dtype=float)
+    reach = SECTOR_RANGE * ctx.sc.camera.range_m
+    legs = [d for j, (d, _) in ctx.plan.legs.items()
+            if float(np.hypot(*(np.asarray(ctx.plan.slot[j], dtype=float) - me))) <= reach]
+    return max(legs, default=0.0) / (SETTLE_SPEED * v.max_speed) + 180.0 / v.yaw_rate_deg_s \
+        + SETTLE_MARGIN_S
+
+
+def settle_wait(ctx: MotionContext, t0: float) -> Generator[Request, object, None]:
+    """Wait until the members near my slot should have ended their legs (plan at ``t0``)."""
+    now = yield Wait(0.0)
+    if t0 + transit_all_s(ctx) > now:
+        yield Wait(t0 + transit_all_s(ctx) - now)
+
+
+class Hybrid:
+    """``strategy.controller = "hybrid"``: the paper's Strategy 1 (module doc)."""
+
+    def __init__(self, sc=None):
+        pass
+
+    def mission(self, ctx: MotionContext) -> Proc:
+        t0 = yield Wait(0.0)
+        out = yield from transit(ctx)
+        if out == "arrived":
+            if ctx.sc.strategy.settle != "adwcc":
+                return out
+            ctx.set_phase("adwcc")
+            yield from settle_wait(ctx, t0)
+            return (yield from control_loop(ctx, "adwcc"))
+        if ctx.sc.strategy.hampered == "detour":
+            yield from detour(ctx)
+            ctx.set_phase("adwcc")
+        if ctx.member_stops and ctx.sc.strategy.settle == "adwcc":
+            # stopped by a member's hull, most likely still on its leg: loop once the legs
+            # near are over, as an unhampered vehicle does (a loop among moving neighbours
+            # stops on where they were)
+            yield from settle_wait(ctx, t0)
+        return (yield from control_loop(ctx, "adwcc"))
+
+
+class Consensus:
+    """``strategy.controller = "consensus"``: the baseline's loops from the start; with
+    ``consensus_stop = "formation"`` a stop is held and re-checked (:func:`hold`)."""
+
+    def __init__(self, sc=None):
+        pass
+
+    def mission(self, ctx: MotionContext) -> Proc:
+        while True:
+            out = yield from control_loop(ctx, "consensus")
+            if out != "arrived" or ctx.sc.strategy.consensus_stop == "early":
+                return out
+            yield from hold(ctx)
+
+
+# ------------------------------------------------------------------ the short way
+@dataclass(frozen=True)
+class Sighting:
+    """What one loop saw, as ADWCC gets it (compass-aligned frame, metres).
+
+    ``measured``: ord -> ``d_ij = p_j - p_i`` of every planned neighbour seen;
+    ``expected``: ord -> ``d*_ij = slot_j - slot_i`` of every other member; ``obstacles``
+    (k, 2): one vector per obstacle seen (its nearest point; hulls holding no slot
+    included); ``own_ord`` the vehicle's slot; ``loop`` counts from 1."""
+
+    loop: int
+    own_ord: int
+    measured: Mapping[int, tuple[float, float]]
+    expected: Mapping[int, tuple[float, float]]
+    obstacles: np.ndarray
+    eps_tr: float
+    d_e: float
+    hull_length: float
+
+
+@dataclass(frozen=True)
+class Decision:
+    """A loop's answer: move by ``step`` (m, compass-aligned frame; capped at ``d_e``),
+    or ``stop``; ``error`` (m) the estimated distance to the slot (logs, the hold)."""
+
+    step: tuple[float, float]
+    stop: bool = False
+    error: float | None = None
+
+
+class LoopController:
+    """A controller that only decides steps (:meth:`decide`); the loop is done here: a
+    full scan (``strategy.scan_motion``), the sightings of planned neighbours, a move with
+    the hamper watch, ``strategy.max_loops``; after a stop it holds (``phase`` "arrived")
+    and re-checks every ``RECHECK_S``, looping again when ``error`` exceeds ``RESUME_EPS``
+    x eps_tr.  With nobody of the plan in view it dead-reckons to its slot."""
+
+    phase = "consensus"
+
+    def __init__(self, sc=None):
+        self.sc = sc
+
+    def decide(self, s: Sighting) -> Decision:
+        raise NotImplementedError
+
+    def _sight(self, ctx: MotionContext, valid, expected):
+        s = yield from loop_scan(ctx, valid, expected, None)
+        obst = obstacle_vectors(with_hulls(ctx, s), ctx.sc.vehicle.width_m)
+        return Sighting(ctx.loops, ctx.plan.ord_of[ctx.me], _measure(ctx, s), expected, obst,
+                        eps_tr(ctx.sc), ctx.sc.pattern.d_e, ctx.sc.vehicle.length_m)
+
+    def _decide(self, sight: Sighting) -> tuple[np.ndarray, Decision]:
+        d = self.decide(sight)
+        if not isinstance(d, Decision):
+            raise TypeError(f"decide() returned a {type(d).__name__}, not a Decision")
+        step = np.asarray(d.step, dtype=float).reshape(2)
+        if not np.isfinite(step).all() or (d.error is not None and not np.isfinite(d.error)):
+            raise ValueError(f"decide() returned a non-finite step {step.tolist()} "
+                             f"or error {d.error}")
+        return step, d
+
+    def mission(self, ctx: MotionContext) -> Proc:
+        sc = ctx.sc
+        valid = {int(v) for v in vehicle_ids(sc.swarm.count)}
+        expected = ctx.plan.expected(ctx.me)
+        eps = eps_tr(sc)
+        while True:
+            ctx.set_phase(self.phase)
+            out = yield from self._loops(ctx, valid, expected)
+            if out != "arrived":
+                return out
+            ctx.set_phase("arrived")
+            while True:  # hold: re-check until the estimate is off
+                yield Wait(RECHECK_S)
+                sight = yield from self._sight(ctx, valid, expected)
+                if sight.measured:
+                    _, d = self._decide(sight)
+                    if d.error is not None and d.error > RESUME_EPS * eps:
+                        ctx.log.append(f"re-check: err {d.error:.3f}: loop again")
+                        break
+
+    def _loops(self, ctx: MotionContext, valid, expected) -> Proc:
+        sc = ctx.sc
+        eps, d_e = eps_tr(sc), sc.pattern.d_e
+        while ctx.loops < sc.strategy.max_loops:
+            ctx.loops += 1
+            sight = yield from self._sight(ctx, valid, expected)
+            if not sight.measured:  # nobody of the plan in view: dead reckoning
+                step = ctx.slot - ctx.position()
+                if float(np.hypot(*step)) < eps:
+                    return "arrived"
+            else:
+                step, d = self._decide(sight)
+                ctx.last_error = d.error
+                if d.stop:
+                    ctx.log.append(f"loop {ctx.loops}: stop, err {d.error}")
+                    return "arrived"
+            n = float(np.hypot(*step))
+            if n > d_e:
+                step, n = step * (d_e / n), d_e
+            if n < 1e-3:
+                continue
+            h = heading_of(step)
+            res = yield Move(n, h, ctx.watch(h, n, min(sc.strategy.clearance_m,
+                                                       sc.vehicle.length_m)))
+            if isinstance(res, MoveResult) and res.hampered:
+                ctx.hampered = True
+        ctx.gave_up = True
+        return "gave_up"
+
+
+__all__ = ["FAR_EPS", "Consensus", "Controller", "Decision", "Hybrid", "LoopController",
+           "Sighting", "hold", "mission", "settle_wait", "transit_all_s"]
