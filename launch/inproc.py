@@ -309,6 +309,10 @@ class InprocRun:
                     self.end_reason = f"max_sim_s ({max_t:g} s) reached"
                     self.stop_reason = "max_sim_s"
                     return False
+                failed = self.state.plugin_failure()
+                if failed:
+                    self.failure, self.end_reason = failed, "failure"
+                    return False
                 why = should_stop()
                 if why:
                     self.interrupted = why

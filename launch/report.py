@@ -27,6 +27,10 @@ def _pct(x) -> str:
     return "-" if x is None else f"{100 * x:.2f}%"
 
 
+def _m(x) -> str:
+    return "-" if x is None else f"{x:.2f} m"
+
+
 def _sec(x) -> str:
     return "-" if x is None else f"{x:.1f} s"
 
@@ -49,9 +53,16 @@ def table(summary: dict) -> str:
     ratio = (t_cvg / t_lb) if t_cvg is not None and t_lb else None
     name = summary.get("scenario", {}).get("name", "?")
     col = f"{summary.get('controller', '?')} / {summary.get('assignment', '?')}"
+    fit = "fit_slot_error_max_m" in m  # a pattern other than the pyramid (docs/plugins.md)
     rows = [
         ("max |d_re - d_e| / d_e", _pct(m.get("max_rel_distance_error"))),
         ("max |phi_re - phi_e| / phi_e", _pct(m.get("max_rel_angle_error"))),
+    ] if not fit else [
+        ("max slot error, rigid fit", _m(m.get("fit_slot_error_max_m"))
+         + f" ({_pct(m.get('fit_slot_error_max_rel'))} of d_e)"),
+        ("mean slot error, rigid fit", _m(m.get("fit_slot_error_mean_m"))),
+    ]
+    rows += [
         ("t_cvg", _sec(t_cvg) if summary.get("converged") else "not converged"),
         ("t_lb", _sec(t_lb)),
         ("t_cvg / t_lb", "-" if ratio is None else f"{ratio:.2f}"),
@@ -151,7 +162,7 @@ def render_trajectories(summary: dict, state: RunState | None, path: Path) -> Pa
             ax.annotate(str(v["id"]), start[:2], textcoords="offset points", xytext=(4, 4),
                         fontsize=8, color="darkred")
     by_id = {v["id"]: v for v in vehicles}
-    for v in vehicles:  # the achieved pyramid: each child to its parent, final truth
+    for v in vehicles:  # the achieved pattern: each child to its parent, final truth
         par = by_id.get(v.get("parent_id"))
         if par is not None and v.get("final") and par.get("final"):
             ax.plot([v["final"][0], par["final"][0]], [v["final"][1], par["final"][1]], "-",
@@ -168,9 +179,12 @@ def render_trajectories(summary: dict, state: RunState | None, path: Path) -> Pa
         ax.plot(*leader["slot"], "*", color="red", ms=12, label=f"leader (vehicle {leader['id']})")
     m = summary.get("metrics", {})
     sc = summary.get("scenario", {})
+    err = (f"d {_pct(m.get('max_rel_distance_error'))}  phi {_pct(m.get('max_rel_angle_error'))}"
+           if "fit_slot_error_max_m" not in m else  # a pattern other than the pyramid
+           f"{(summary.get('pattern') or {}).get('kind', '')}: slot error after a rigid fit "
+           f"max {_m(m.get('fit_slot_error_max_m'))}")
     ax.set_title(f"{sc.get('name', '')}  {summary.get('controller', '')}/"
-                 f"{summary.get('assignment', '')}  d {_pct(m.get('max_rel_distance_error'))}"
-                 f"  phi {_pct(m.get('max_rel_angle_error'))}  t_cvg "
+                 f"{summary.get('assignment', '')}  {err}  t_cvg "
                  f"{_sec(summary.get('t_cvg_s'))}", fontsize=10)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")

@@ -391,6 +391,10 @@ class Launch:
             if self.state.t >= self.s.run.max_sim_s:
                 self.end_reason = f"max_sim_s ({self.s.run.max_sim_s:g} s) reached"
                 return
+            failed = self.state.plugin_failure()
+            if failed:
+                self.failure, self.end_reason = failed, "failure"
+                return
             if self.interrupted():
                 self.end_reason = f"interrupted ({self.interrupted.signal})"
                 return

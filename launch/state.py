@@ -21,6 +21,8 @@ from shoal import formation, keys, wire
 
 ARRIVED = "arrived"
 CONSENSUS = "consensus"
+#: a vehicle whose plugin failed (shoal.plugins): the run ends with its failure
+FAILED = "failed"
 #: message types the run state only counts (every Sense and Rx of a run)
 _QUIET = frozenset({wire.Sense, wire.Rx, wire.Cmd, wire.Tx})
 
@@ -58,6 +60,7 @@ class RunState:
         self.initial: dict[int, tuple[float, float, float]] | None = None
         self.latest_truth: wire.Truth | None = None
         self.events: list[wire.Event] = []
+        self.failed: dict[int, str] = {}  # vid -> note of its first "failed" status
         self.by_kind: Counter = Counter()
         self.senders: Counter = Counter()  # vehicle ids seen publishing on their own keys
         self.alive: set[str] = set()       # liveliness tokens currently up (world, agent/<id>)
@@ -122,6 +125,8 @@ class RunState:
         if msg.lag_ms > 0:
             log.lags.append(msg.lag_ms)
         log.hampered_ever |= msg.hampered
+        if msg.phase == FAILED and int(msg.src) not in self.failed:
+            self.failed[int(msg.src)] = msg.note
         log.latest = msg
         log.fresh = True
 
@@ -149,6 +154,14 @@ class RunState:
         epochs = [self.vehicles[v].latest.epoch for v in live
                   if v in self.vehicles and self.vehicles[v].latest is not None]
         return max(epochs) if epochs else None
+
+    def plugin_failure(self) -> str | None:
+        """The run's failure when a vehicle reported phase "failed" (a plugin broke its
+        contract, :mod:`shoal.plugins`): the lowest such vehicle id and its note."""
+        if not self.failed:
+            return None
+        vid = min(self.failed)
+        return f"vehicle {vid}: {self.failed[vid] or 'failed'}"
 
     def complete(self) -> bool:
         """The formation is complete (see the module docstring; ``shoal.formation``)."""

@@ -29,7 +29,7 @@ from pathlib import Path
 import msgspec
 import numpy as np
 
-from shoal import metrics, pattern
+from shoal import metrics, pattern, plugins
 from shoal import scenario as sc
 from shoal.ids import VehicleId, vehicle_ids
 
@@ -73,8 +73,7 @@ def lower_bound(s: sc.Scenario, initial: dict) -> tuple[float, dict]:
 
     ids = [VehicleId(i) for i in sorted(initial)]
     pts = np.array([initial[i][:2] for i in ids], float)
-    pat = pattern.make_pattern(s.pattern.kind, s.pattern.d_e, s.pattern.phi_e_deg)
-    longest = float(assign.plan(ids, pts, pat, "bottleneck").longest)
+    longest = float(assign.plan(ids, pts, pattern_of(s), "bottleneck").longest)
     scan_s = float(metrics.scan_time(s.vehicle.yaw_rate_deg_s))
     tables = s.swarm.count if s.channel.collisions != "none" else 1
     table_bytes = int(s.channel.max_packet_bytes) * tables
@@ -108,12 +107,41 @@ def plan_in_world(state: RunState, initial: dict, epoch: int | None):
     return ord_of, slot_world, axis, members, None
 
 
+def pattern_of(s: sc.Scenario):
+    """The scenario's pattern: the pyramid, or its plugin (:mod:`shoal.plugins`)."""
+    if s.pattern.kind == "pyramid":
+        return pattern.make_pattern(s.pattern.kind, s.pattern.d_e, s.pattern.phi_e_deg)
+    return plugins.resolve(s).pattern
+
+
 def parent_ords(s: sc.Scenario, n: int) -> tuple[int | None, ...]:
-    pat = pattern.make_pattern(s.pattern.kind, s.pattern.d_e, s.pattern.phi_e_deg)
-    return tuple(pat.slots(n).parent)
+    return tuple(pattern_of(s).slots(n).parent)
+
+
+def _fit_errors(s, final, ord_of, n: int) -> tuple[dict, list[dict]]:
+    """A pattern that is not the pyramid and has no ``formation_errors`` of its own: slot
+    errors after a rigid fit (:func:`shoal.metrics.fitted_slot_errors`); Table 1's keys are
+    None (they are the pyramid's)."""
+    held = {VehicleId(v): o for v, o in ord_of.items() if v in final}
+    n = max(n, max(held.values(), default=-1) + 1)
+    fit = metrics.fitted_slot_errors({v: final[v][:2] for v in held}, held,
+                                     pattern_of(s).slots(n).xy)
+    return {"max_rel_distance_error": None, "max_rel_angle_error": None,
+            "max_rel_angle_error_signed": None, "wrong_side_children": None,
+            "fit_slot_error_max_m": fit.max_m, "fit_slot_error_mean_m": fit.mean_m,
+            "fit_slot_error_rms_m": fit.rms_m,
+            "fit_slot_error_max_rel": fit.max_m / s.pattern.d_e, "fit_axis_deg": fit.axis_deg,
+            "fit_per_vehicle_m": {str(int(v)): e for v, e in fit.per_vehicle.items()}}, []
 
 
 def _errors(s, final, ord_of, parents, axis) -> tuple[dict, list[dict]]:
+    if ord_of and s.pattern.kind != "pyramid":
+        own = getattr(pattern_of(s), "formation_errors", None)
+        if own is None:
+            return _fit_errors(s, final, ord_of, len(parents))
+        err, per = own({v: final[v][:2] for v in ord_of if v in final},
+                       {v: o for v, o in ord_of.items() if v in final}, axis)
+        return dict(err), list(per)
     if not ord_of or axis is None:
         return {"max_rel_distance_error": None, "max_rel_angle_error": None,
                 "max_rel_angle_error_signed": None, "wrong_side_children": None}, []
@@ -134,6 +162,15 @@ def _errors(s, final, ord_of, parents, axis) -> tuple[dict, list[dict]]:
 
 
 def live_errors(s: sc.Scenario, state: RunState) -> tuple[float, float] | None:
+    """Current Table-1 maxima (a generic pattern: the fitted slot error / d_e, None)."""
+    out = _live(s, state)
+    if out is None or s.pattern.kind == "pyramid":
+        return out
+    err = out[0]
+    return err.get("fit_slot_error_max_rel"), None
+
+
+def _live(s: sc.Scenario, state: RunState):
     """Current Table-1 maxima from the latest truth and the plan the vehicles report."""
     if state.latest_truth is None or not state.initial:
         return None
@@ -142,6 +179,8 @@ def live_errors(s: sc.Scenario, state: RunState) -> tuple[float, float] | None:
         return None
     final = {int(p.id): (p.x, p.y, p.heading_deg) for p in state.latest_truth.poses}
     err, _ = _errors(s, final, ord_of, parent_ords(s, len(members) or len(ord_of)), axis)
+    if s.pattern.kind != "pyramid":
+        return err, None
     return err["max_rel_distance_error"], err["max_rel_angle_error"]
 
 

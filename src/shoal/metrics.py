@@ -13,6 +13,10 @@
   flags such a child.  The axis is the one fixed at plan time (``axis="plan"``,
   default) or the formation's own best-fit axis (``axis="fitted"``); docs/metrics.md says
   why the plan axis is the paper's.
+* :func:`fitted_slot_errors` — the error of a pattern that is not the pyramid (a plugin,
+  docs/plugins.md): every vehicle's distance to its slot after the rigid motion (rotation +
+  translation, no scale, no reflection) that best fits the pattern's slots onto the final
+  positions (least squares, Kabsch); a perfect formation anywhere, in any heading, scores 0.
 * :func:`distances_travelled` — polyline lengths.
 * :func:`t_lower_bound`, :func:`scan_time` — the floor no run can beat (DESIGN.md §9).
 """
@@ -158,6 +162,48 @@ def _sides(got: np.ndarray, axis_deg: float, ideal: np.ndarray) -> np.ndarray:
     lateral = got @ np.array([math.sin(a), -math.cos(a)])  # the pattern's +x in the world
     want = np.sign(ideal[:, 0]).reshape(-1) if len(ideal) else np.zeros(0)
     return np.where(lateral * want < 0, -1.0, 1.0)
+
+
+@dataclass(frozen=True)
+class FitErrors:
+    """Slot errors after a rigid fit (m): per vehicle, their max, mean and RMS, and the
+    fitted rotation of the pattern frame's +y in the world (deg)."""
+
+    per_vehicle: dict[VehicleId, float]
+    max_m: float
+    mean_m: float
+    rms_m: float
+    axis_deg: float
+
+
+def fitted_slot_errors(final_xy: Mapping[VehicleId, tuple[float, float]],
+                       ord_of: Mapping[VehicleId, int | None], slots_xy: np.ndarray
+                       ) -> FitErrors:
+    """Distances of every vehicle holding an ord to its slot (``slots_xy`` row = ord, the
+    pattern frame) after the best rigid motion of the slots onto the final positions
+    (module doc).  Vehicles without an ord are skipped; one vehicle fits exactly."""
+    slots = np.asarray(slots_xy, dtype=float).reshape(-1, 2)
+    holder = {int(o): vid for vid, o in ord_of.items() if o is not None}
+    if len(holder) != sum(o is not None for o in ord_of.values()):
+        raise ValueError("an ord is held by two vehicles")
+    vids = [holder[o] for o in sorted(holder)]
+    if any(not 0 <= o < len(slots) for o in holder):
+        raise ValueError(f"an ord outside the {len(slots)} slots")
+    if not vids:
+        return FitErrors({}, 0.0, 0.0, 0.0, 90.0)
+    p = np.array([final_xy[v] for v in vids], dtype=float).reshape(-1, 2)
+    q = slots[sorted(holder)]
+    if not np.isfinite(p).all():
+        raise ValueError("a non-finite final position")
+    pc, qc = p - p.mean(axis=0), q - q.mean(axis=0)
+    # 2-D Kabsch: the angle maximising sum <R q, p>
+    ang = math.atan2(float(np.sum(qc[:, 0] * pc[:, 1] - qc[:, 1] * pc[:, 0])),
+                     float(np.sum(qc * pc)))
+    fit = qc @ _rot(math.degrees(ang)).T + p.mean(axis=0)
+    d = np.hypot(*(fit - p).T)
+    return FitErrors({v: float(e) for v, e in zip(vids, d, strict=True)}, float(d.max()),
+                     float(d.mean()), float(np.sqrt(np.mean(d**2))),
+                     (90.0 + math.degrees(ang)) % 360.0)
 
 
 def distances_travelled(tracks: Mapping[VehicleId, np.ndarray]) -> dict[VehicleId, float]:

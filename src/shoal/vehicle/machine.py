@@ -25,6 +25,7 @@ import numpy as np
 
 from shoal import wire
 from shoal.ids import vehicle_ids
+from shoal.plugins import PluginError
 from shoal.scenario import Scenario
 
 from . import acoustic as ac
@@ -299,6 +300,9 @@ class Vehicle(Coordination):
         sh = self.sharing
         try:
             plan = make_plan(sh.tables, self.roster, self.epoch, sh.digest, self.sc, self.algo)
+        except PluginError as e:  # a plugin broke its contract: the run's failure
+            self._failed(str(e))
+            return
         except Exception as e:  # a planning failure must not kill the vehicle
             self.counters["plan_errors"] += 1
             self.note = f"plan failed: {type(e).__name__}: {e}"[:200]
@@ -338,8 +342,18 @@ class Vehicle(Coordination):
             position=lambda: np.asarray(plan.positions[self.vid]) + self._odo,
             set_phase=self._set_phase)
 
+    def _failed(self, why: str) -> None:
+        """A plugin failed (:mod:`shoal.plugins`): say so in phase "failed" (the launcher
+        ends the run with it, naming this vehicle) and stay alive."""
+        self.counters["plugin_errors"] += 1
+        self.note = f"failed: {why}"[:300]
+        self._set_phase("failed")
+
     def _mission_done(self, outcome: str) -> None:
         self.outcome = outcome
+        if outcome == "failed":
+            self._failed(self.ctx.failure)
+            return
         if outcome == "gave_up":
             self.note = f"gave up after {self.ctx.loops} loops"
         self._set_phase("arrived")
