@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -38,6 +39,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from shoal import plugins
 from shoal import scenario as sc
 
 from . import results, scaling, scenarios
@@ -55,9 +57,10 @@ def add_arguments(p) -> None:
     p.add_argument("--seeds", default="1", metavar="K | A-B | S1,S2",
                    help="K seeds 1..K, a range A-B, or a list (default 1)")
     p.add_argument("--controller", default=None, metavar="C1,C2",
-                   help=f"controllers ({', '.join(sc.CONTROLLERS)}; default: the scenario's)")
+                   help=f"controllers ({', '.join(sc.CONTROLLERS)} or plugins, docs/plugins.md; "
+                   "default: the scenario's)")
     p.add_argument("--assign", default=None, metavar="A1,A2",
-                   help=f"assignments ({', '.join(sc.ASSIGNMENTS)}; default: the scenario's)")
+                   help=f"assignments ({', '.join(sc.ASSIGNMENTS)} or plugins; default: the scenario's)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a scenario key in every run (repeatable)")
     p.add_argument("--obstacles", type=int, default=None, metavar="K",
@@ -126,18 +129,24 @@ class Point:
                 "controller": self.controller, "assignment": self.assignment}
 
 
+def _slug(name: str) -> str:
+    """A plugin's import path as a run-id part ("pkg.mod:Cls" -> "pkg.mod-Cls")."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", name)
+
+
 def build_grid(args) -> tuple[sc.Scenario, list[Point]]:
     """The base scenario and every grid point.  Raises ScenarioError / ValueError."""
     base, _ = scenarios.load(args.scenario, args.set)
     counts = [int(x) for x in parse_list(args.count, [str(base.swarm.count)])]
     controllers = parse_list(args.controller, [base.strategy.controller])
     assigns = parse_list(args.assign, [base.strategy.assignment])
-    for c in controllers:
-        if c not in sc.CONTROLLERS:
-            raise ValueError(f"--controller {c!r}: one of {', '.join(sc.CONTROLLERS)}")
-    for a in assigns:
-        if a not in sc.ASSIGNMENTS:
-            raise ValueError(f"--assign {a!r}: one of {', '.join(sc.ASSIGNMENTS)}")
+    for flag, key, names in (("--controller", "strategy.controller", controllers),
+                             ("--assign", "strategy.assignment", assigns)):
+        for name in names:  # a built-in, an entry point or an import path (shoal.plugins)
+            try:
+                plugins.factory(key, name)
+            except plugins.LoadError as e:
+                raise ValueError(f"{flag} {name!r}: {e.problem}") from None
     seeds = parse_seeds(args.seeds)
     points = []
     for n in counts:
@@ -151,7 +160,7 @@ def build_grid(args) -> tuple[sc.Scenario, list[Point]]:
                     point = sc.from_dict(d)
                     if args.obstacles is not None:
                         point = scaling.random_obstacles(point, args.obstacles)
-                    points.append(Point(f"n{n}-{c}-{a}-s{seed}", n, seed, c, a,
+                    points.append(Point(f"n{n}-{_slug(c)}-{_slug(a)}-s{seed}", n, seed, c, a,
                                         scenario=point))
     return base, points
 

@@ -13,15 +13,15 @@ position) and the answers to its requests (camera frames, autopilot reports, sim
 * ``consensus`` (:class:`Consensus`, the baseline): consensus loops from the start; with
   ``strategy.consensus_stop = "formation"`` a stop is held and re-checked (:func:`hold`).
 
-:class:`LoopController` is the short way to write one: the loop (scan, measure, move, hold)
-is done for it and it decides only the step from a :class:`Sighting` - the inputs ADWCC
-gets: relative sightings by ord, the plan's expected vectors, obstacle vectors.
+:class:`.loopctl.LoopController` is the short way to write one: the loop (scan, measure,
+move, escape, hold) is done for it and it decides only the step from a
+:class:`.loopctl.Sighting` - the inputs ADWCC gets: relative sightings by ord, the plan's
+expected vectors, obstacle vectors.
 """
 
 from __future__ import annotations
 
-from collections.abc import Generator, Mapping
-from dataclasses import dataclass
+from collections.abc import Generator
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -33,7 +33,6 @@ from shoal.scenario import eps_tr
 from .detour import detour
 from .estimate import inliers
 from .motion import (
-    FAR_EPS,
     OUTLIER_FLOOR,
     RECHECK_S,
     RESUME_EPS,
@@ -45,11 +44,9 @@ from .motion import (
     _measure,
     control_loop,
     loop_scan,
-    obstacle_vectors,
     transit,
-    with_hulls,
 )
-from .primitives import Move, MoveResult, Request, Wait, heading_of
+from .primitives import Request, Wait
 
 
 @runtime_checkable
@@ -151,116 +148,5 @@ class Consensus:
             yield from hold(ctx)
 
 
-# ------------------------------------------------------------------ the short way
-@dataclass(frozen=True)
-class Sighting:
-    """What one loop saw, as ADWCC gets it (compass-aligned frame, metres).
-
-    ``measured``: ord -> ``d_ij = p_j - p_i`` of every planned neighbour seen;
-    ``expected``: ord -> ``d*_ij = slot_j - slot_i`` of every other member; ``obstacles``
-    (k, 2): one vector per obstacle seen (its nearest point; hulls holding no slot
-    included); ``own_ord`` the vehicle's slot; ``loop`` counts from 1."""
-
-    loop: int
-    own_ord: int
-    measured: Mapping[int, tuple[float, float]]
-    expected: Mapping[int, tuple[float, float]]
-    obstacles: np.ndarray
-    eps_tr: float
-    d_e: float
-    hull_length: float
-
-
-@dataclass(frozen=True)
-class Decision:
-    """A loop's answer: move by ``step`` (m, compass-aligned frame; capped at ``d_e``),
-    or ``stop``; ``error`` (m) the estimated distance to the slot (logs, the hold)."""
-
-    step: tuple[float, float]
-    stop: bool = False
-    error: float | None = None
-
-
-class LoopController:
-    """A controller that only decides steps (:meth:`decide`); the loop is done here: a
-    full scan (``strategy.scan_motion``), the sightings of planned neighbours, a move with
-    the hamper watch, ``strategy.max_loops``; after a stop it holds (``phase`` "arrived")
-    and re-checks every ``RECHECK_S``, looping again when ``error`` exceeds ``RESUME_EPS``
-    x eps_tr.  With nobody of the plan in view it dead-reckons to its slot."""
-
-    phase = "consensus"
-
-    def __init__(self, sc=None):
-        self.sc = sc
-
-    def decide(self, s: Sighting) -> Decision:
-        raise NotImplementedError
-
-    def _sight(self, ctx: MotionContext, valid, expected):
-        s = yield from loop_scan(ctx, valid, expected, None)
-        obst = obstacle_vectors(with_hulls(ctx, s), ctx.sc.vehicle.width_m)
-        return Sighting(ctx.loops, ctx.plan.ord_of[ctx.me], _measure(ctx, s), expected, obst,
-                        eps_tr(ctx.sc), ctx.sc.pattern.d_e, ctx.sc.vehicle.length_m)
-
-    def _decide(self, sight: Sighting) -> tuple[np.ndarray, Decision]:
-        d = self.decide(sight)
-        if not isinstance(d, Decision):
-            raise TypeError(f"decide() returned a {type(d).__name__}, not a Decision")
-        step = np.asarray(d.step, dtype=float).reshape(2)
-        if not np.isfinite(step).all() or (d.error is not None and not np.isfinite(d.error)):
-            raise ValueError(f"decide() returned a non-finite step {step.tolist()} "
-                             f"or error {d.error}")
-        return step, d
-
-    def mission(self, ctx: MotionContext) -> Proc:
-        sc = ctx.sc
-        valid = {int(v) for v in vehicle_ids(sc.swarm.count)}
-        expected = ctx.plan.expected(ctx.me)
-        eps = eps_tr(sc)
-        while True:
-            ctx.set_phase(self.phase)
-            out = yield from self._loops(ctx, valid, expected)
-            if out != "arrived":
-                return out
-            ctx.set_phase("arrived")
-            while True:  # hold: re-check until the estimate is off
-                yield Wait(RECHECK_S)
-                sight = yield from self._sight(ctx, valid, expected)
-                if sight.measured:
-                    _, d = self._decide(sight)
-                    if d.error is not None and d.error > RESUME_EPS * eps:
-                        ctx.log.append(f"re-check: err {d.error:.3f}: loop again")
-                        break
-
-    def _loops(self, ctx: MotionContext, valid, expected) -> Proc:
-        sc = ctx.sc
-        eps, d_e = eps_tr(sc), sc.pattern.d_e
-        while ctx.loops < sc.strategy.max_loops:
-            ctx.loops += 1
-            sight = yield from self._sight(ctx, valid, expected)
-            if not sight.measured:  # nobody of the plan in view: dead reckoning
-                step = ctx.slot - ctx.position()
-                if float(np.hypot(*step)) < eps:
-                    return "arrived"
-            else:
-                step, d = self._decide(sight)
-                ctx.last_error = d.error
-                if d.stop:
-                    ctx.log.append(f"loop {ctx.loops}: stop, err {d.error}")
-                    return "arrived"
-            n = float(np.hypot(*step))
-            if n > d_e:
-                step, n = step * (d_e / n), d_e
-            if n < 1e-3:
-                continue
-            h = heading_of(step)
-            res = yield Move(n, h, ctx.watch(h, n, min(sc.strategy.clearance_m,
-                                                       sc.vehicle.length_m)))
-            if isinstance(res, MoveResult) and res.hampered:
-                ctx.hampered = True
-        ctx.gave_up = True
-        return "gave_up"
-
-
-__all__ = ["FAR_EPS", "Consensus", "Controller", "Decision", "Hybrid", "LoopController",
-           "Sighting", "hold", "mission", "settle_wait", "transit_all_s"]
+__all__ = ["Consensus", "Controller", "Hybrid", "hold", "mission", "settle_wait",
+           "transit_all_s"]
