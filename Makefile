@@ -8,10 +8,13 @@ OUT ?= runs/$(SCENARIO)
 
 .PHONY: run test setup lint clean
 
-$(BIN)/shoal: pyproject.toml
+# the example plugins (examples/shoal-examples, docs/plugins.md) are installed too: the
+# suite runs them through shoal by their entry-point names
+$(BIN)/shoal: pyproject.toml examples/shoal-examples/pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	$(BIN)/pip install -q -e '.[test]'
+	$(BIN)/pip install -q --no-deps -e examples/shoal-examples
 	touch $(BIN)/shoal
 
 setup: $(BIN)/shoal

@@ -13,7 +13,9 @@ sum 1: the nearest neighbours in the pattern, which the camera sees best, count 
 instead of ADWCC's spectral weights (eq. 8) and beta damping (eq. 7).  Obstacles closer
 than two hull lengths push back as ADWCC's alpha term (``(d - 2r) / 2r``).  It stops when
 both the weighted error and the step are below ``eps_tr`` (or, with the scenario's
-``strategy.stop_rule = "mean"``, when the mean of the last loops' estimates is).
+``strategy.stop_rule = "mean"``, when the mean of the last loops' estimates is), or when
+an obstacle within two hull lengths holds it off its slot (the step, pull plus push, is
+shorter than ``BLOCKED`` x eps_tr: the slot lies on the rock; no loop gets closer).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import numpy as np
 from shoal.vehicle.loopctl import Decision, LoopController, Sighting
 
 GAIN = 0.8
+BLOCKED = 2.0  # x eps_tr: a step this short with an obstacle within 2 r is an equilibrium
 
 
 class Displacement(LoopController):
@@ -42,7 +45,9 @@ class Displacement(LoopController):
         two_r = 2.0 * s.hull_length
         push = (np.where(d < two_r, (d - two_r) / two_r, 0.0) @ obs) if len(obs) else 0.0
         step = GAIN * err + push
-        e = float(np.hypot(*err))
+        e, n = float(np.hypot(*err)), float(np.hypot(*step))
+        # at the slot, or held off it by an obstacle (the pull and the push balance)
+        blocked = bool(len(obs)) and float(d.min()) < two_r and n < BLOCKED * s.eps_tr
         return Decision(step=(float(step[0]), float(step[1])),
-                        stop=e < s.eps_tr and float(np.hypot(*step)) < s.eps_tr, error=e,
+                        stop=(e < s.eps_tr and n < s.eps_tr) or blocked, error=e,
                         estimate=(float(err[0]), float(err[1])))
