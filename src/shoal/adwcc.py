@@ -26,7 +26,8 @@ and move by ``e_i``.  Readings taken here (docs/adwcc.md has the reasoning and f
 * **alpha (eq. 7)** ``(d_io - 2r) / (2r)`` below ``2r``, else 0 (docs/design.md's reading of the
   garbled print), ``w_io = 1``; the obstacle term ``alpha d_io`` points away from it.
 * **Stop.**  ``"paper"``: ``|e_i| < eps_tr`` (Alg. 2 line 8, on the damped step);
-  ``"bounded"``: also the undamped error estimate below ``eps_tr``.
+  ``"bounded"``: also the undamped error estimate below ``eps_tr``.  Both switches are
+  policy objects (:mod:`shoal.policy`); the defaults here are the scenario's.
 """
 
 from __future__ import annotations
@@ -36,11 +37,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from shoal import policy
 from shoal.graphs import null_space  # numpy, as scipy.linalg.null_space (memory: graphs.py)
 
-STOP_RULES = ("paper", "bounded", "mean")  # "mean": "bounded" here, plus the vehicle's
-# mean over loops (shoal.vehicle.motion; one update sees one loop only)
-BETA_MODES = ("paper", "cosine")
+STOP_RULES = tuple(policy.STOP_RULES)  # shoal.policy.StopRule: "mean" is "bounded" here,
+# plus the vehicle's mean over loops (StopRule.mean_stop; one update sees one loop only)
+BETA_MODES = tuple(policy.BETAS)
 EDGE_MODES = ("star", "complete")
 
 
@@ -145,26 +147,23 @@ def _unit(v) -> np.ndarray | None:
     return v / n if n > 0 and np.isfinite(n) else None
 
 
-def beta(e_ij: np.ndarray, e_hat: np.ndarray | None, *, mode: str = "paper") -> np.ndarray:
+def beta(e_ij: np.ndarray, e_hat: np.ndarray | None, *,
+         mode: str | policy.Beta = policy.DEFAULT_BETA) -> np.ndarray:
     """beta_ij of eq. 7 for every row of ``e_ij`` (k, 2), in [0, 0.5].
 
     ``e_hat`` is the direction of the previous aggregate error (normalised here); ``None``
-    (first loop) or zero uses the direction of the mean of ``e_ij``.  ``mode`` "paper":
+    (first loop) or zero uses the direction of the mean of ``e_ij``.  ``mode`` (a
+    :class:`shoal.policy.Beta` or its name; default the scenario's, "cosine"): "paper":
     ``x = |<e_ij, e_hat>|`` in metres; "cosine": ``x = |cos angle(e_ij, e_hat)|``.
     """
-    if mode not in BETA_MODES:
-        raise ValueError(f"beta mode must be one of {BETA_MODES}, got {mode!r}")
+    b = policy.beta(mode)
     e = _rows(e_ij, "e_ij")
     u = _unit(e_hat)
     if u is None:
         u = _unit(e.mean(axis=0)) if len(e) else None
     if u is None:
         return np.zeros(len(e))
-    x = np.abs(e @ u)
-    if mode == "cosine":
-        norm = np.hypot(e[:, 0], e[:, 1])
-        x = np.divide(x, norm, out=np.zeros_like(x), where=norm > 0)
-    return _beta_of(x)
+    return _beta_of(b.x(e, u))
 
 
 def alpha(d_io: np.ndarray, r: float) -> np.ndarray:
@@ -192,31 +191,30 @@ def errors(measured: Mapping[int, tuple[float, float]], expected: Mapping[int, t
                   - _rows([expected[o] for o in keys], "expected vectors"))
 
 
-def stop_test(step: np.ndarray, error: np.ndarray, eps_tr: float, stop_rule: str,
-              have_neighbours: bool) -> bool:
-    """Alg. 2 line 8 (``"paper"``), or that and ``|error| < eps_tr`` (``"bounded"``).
-    Without a usable neighbour there is no estimate: never stop."""
-    if stop_rule not in STOP_RULES:
-        raise ValueError(f"stop_rule must be one of {STOP_RULES}, got {stop_rule!r}")
+def stop_test(step: np.ndarray, error: np.ndarray, eps_tr: float,
+              stop_rule: str | policy.StopRule, have_neighbours: bool) -> bool:
+    """Alg. 2 line 8 (``"paper"``), or that and ``|error| < eps_tr`` (``"bounded"``, and
+    the update's half of ``"mean"``): :meth:`shoal.policy.StopRule.test`.  Without a
+    usable neighbour there is no estimate: never stop."""
+    rule = policy.stop_rule(stop_rule)
     if not (np.isfinite(eps_tr) and eps_tr > 0):
         raise ValueError(f"eps_tr must be positive, got {eps_tr}")
-    if not have_neighbours:
-        return False
-    ok = bool(np.hypot(*step) < eps_tr)
-    return ok and bool(np.hypot(*error) < eps_tr) if stop_rule != "paper" else ok
+    return rule.test(step, error, eps_tr, have_neighbours)
 
 
 def update(own_ord: int, measured: Mapping[int, tuple[float, float]],
            expected: Mapping[int, tuple[float, float]], obstacles: np.ndarray,
            e_hat_prev: np.ndarray | None, *, r: float, q: float = 1.0, c: float = 1.0,
-           eps_tr: float, stop_rule: str = "bounded", beta_mode: str = "paper",
-           edges: str = "star") -> Update:
+           eps_tr: float, stop_rule: str | policy.StopRule = policy.DEFAULT_STOP,
+           beta_mode: str | policy.Beta = policy.DEFAULT_BETA, edges: str = "star") -> Update:
     """One ADWCC loop (eq. 6 with eqs. 7-8; Alg. 2 lines 7-9).
 
     ``measured``: neighbour ord -> ``d_ij`` (p_j - p_i, compass frame); ``expected``: ord ->
     ``d*_ij = slot_j - slot_i``; neighbours missing from either are ignored.  ``obstacles``
     (m, 2): vectors to obstacle points.  ``e_hat_prev``: the previous loop's ``step`` (its
-    direction is used), ``None`` on the first loop.  Returns the step to move by.
+    direction is used), ``None`` on the first loop.  ``stop_rule``, ``beta_mode``: the
+    policies (:mod:`shoal.policy`) or their names; the defaults are the scenario's
+    ("mean", "cosine").  Returns the step to move by.
     """
     keys, e = errors(measured, expected, own_ord)
     own, w = link_weights(own_ord, keys, q, c, edges=edges)

@@ -20,6 +20,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from shoal import policy
 from shoal.adwcc import Update, errors, obstacle_term, stop_test
 
 
@@ -33,7 +34,8 @@ def uniform_weights(k: int) -> tuple[float, np.ndarray]:
 def update(own_ord: int, measured: Mapping[int, tuple[float, float]],
            expected: Mapping[int, tuple[float, float]], obstacles: np.ndarray,
            e_hat_prev: np.ndarray | None, *, r: float, eps_tr: float,
-           stop_rule: str = "bounded", gain: float = 1.0, **_) -> Update:
+           stop_rule: str | policy.StopRule = policy.DEFAULT_STOP, gain: float = 1.0,
+           **_) -> Update:
     """One uniform-weight consensus loop; extra keywords (``q``, ``c``, ...) are ignored."""
     if not (np.isfinite(gain) and 0 < gain <= 1):
         raise ValueError(f"gain must lie in (0, 1], got {gain}")

@@ -107,7 +107,7 @@ def test_beta_in_range(e, h, mode):
 
 def test_beta_peaks_at_half():
     x = np.linspace(0, 20, 20001)
-    b = adwcc.beta(np.column_stack([x, np.zeros_like(x)]), np.array([1.0, 0.0]))
+    b = adwcc.beta(np.column_stack([x, np.zeros_like(x)]), np.array([1.0, 0.0]), mode="paper")
     assert b.max() == pytest.approx(0.5, abs=1e-12) and x[b.argmax()] == pytest.approx(1.0)
     # cosine reading: 0.5 when aligned at any length, 0 when orthogonal
     long = np.array([[7.0, 0.0], [0.0, 7.0], [0.01, 0.0]])
@@ -122,7 +122,9 @@ def test_beta_uses_only_the_direction_of_e_hat(e, h, s):
     e, h = np.array(e), np.array(h)
     if np.hypot(*h) < 1e-6:
         return
-    np.testing.assert_allclose(adwcc.beta(e, h), adwcc.beta(e, s * h), atol=1e-12)
+    for mode in adwcc.BETA_MODES:
+        np.testing.assert_allclose(adwcc.beta(e, h, mode=mode), adwcc.beta(e, s * h, mode=mode),
+                                   atol=1e-12)
 
 
 @settings(max_examples=300, deadline=None)
@@ -252,7 +254,8 @@ def _paper_stop_radius(own, nb, mode):
     s = adwcc.link_weights(own, nb, 1.0, 1.0)[1].sum()
     if mode == "cosine":
         return EPS / (0.5 * s)
-    f = lambda x: s * x * adwcc.beta(np.array([[x, 0.0]]), np.array([1.0, 0.0]))[0] - EPS  # noqa: E731
+    f = lambda x: s * x * adwcc.beta(np.array([[x, 0.0]]), np.array([1.0, 0.0]),  # noqa: E731
+                                     mode="paper")[0] - EPS
     return brentq(f, 1e-9, 1.0)
 
 
@@ -260,7 +263,8 @@ def _paper_stall_radius(own, nb):
     """Distance beyond which the printed beta makes |step| < eps_tr (exact data): the far
     root of S x beta(x) = eps_tr; the paper's loop cannot start from beyond it."""
     s = adwcc.link_weights(own, nb, 1.0, 1.0)[1].sum()
-    f = lambda x: s * x * adwcc.beta(np.array([[x, 0.0]]), np.array([1.0, 0.0]))[0] - EPS  # noqa: E731
+    f = lambda x: s * x * adwcc.beta(np.array([[x, 0.0]]), np.array([1.0, 0.0]),  # noqa: E731
+                                     mode="paper")[0] - EPS
     return brentq(f, 1.0, 100.0)
 
 
@@ -313,3 +317,20 @@ def test_with_paper_noise_the_bounded_rule_ends_closer(own, cam, mode):
         res[rule] = np.array(out)
     assert res["bounded"].mean() < 0.8 * res["paper"].mean()
     assert np.median(res["bounded"]) < np.median(res["paper"])
+
+
+def test_the_library_defaults_are_the_scenarios():
+    """adwcc.update / consensus.update / adwcc.beta default to the policies a scenario gets
+    when it leaves strategy.stop_rule and strategy.beta out ("mean", "cosine")."""
+    import inspect
+
+    from shoal import consensus, policy
+    from shoal.scenario import Strategy
+
+    st = Strategy()
+    upd = inspect.signature(adwcc.update).parameters
+    assert upd["stop_rule"].default == policy.stop_rule(st.stop_rule)
+    assert upd["beta_mode"].default == policy.beta(st.beta)
+    assert inspect.signature(adwcc.beta).parameters["mode"].default == policy.beta(st.beta)
+    assert inspect.signature(consensus.update).parameters["stop_rule"].default \
+        == policy.stop_rule(st.stop_rule)

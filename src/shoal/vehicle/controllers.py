@@ -26,7 +26,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from shoal import plugins
+from shoal import plugins, policy
 from shoal.ids import vehicle_ids
 from shoal.scenario import eps_tr
 
@@ -74,13 +74,13 @@ def hold(ctx: MotionContext) -> Generator[Request, object, None]:
         yield Wait(RECHECK_S)
         s = yield from loop_scan(ctx, valid, expected, np.zeros(2))
         seen = _measure(ctx, s)
-        if sc.strategy.outliers == "reject":
+        if policy.of(sc).reject_outliers:
             seen = inliers(seen, expected, OUTLIER_FLOOR * sc.pattern.d_e)
         if not seen:
             ctx.log.append("re-check: nobody of the plan in view, hold")
             continue
         u = ctx.algo.consensus(own_ord, seen, expected, np.zeros((0, 2)), None,
-                               r=sc.vehicle.length_m, eps_tr=eps, stop_rule=sc.strategy.stop_rule)
+                               r=sc.vehicle.length_m, eps_tr=eps, stop_rule=policy.of(sc).stop)
         err = float(np.hypot(*u.error))
         ctx.log.append(f"re-check: err {err:.3f} sees {list(u.neighbours)}")
         if err > RESUME_EPS * eps:
@@ -114,18 +114,19 @@ class Hybrid:
         pass
 
     def mission(self, ctx: MotionContext) -> Proc:
+        pol = policy.of(ctx.sc)
         t0 = yield Wait(0.0)
         out = yield from transit(ctx)
         if out == "arrived":
-            if ctx.sc.strategy.settle != "adwcc":
+            if not pol.settle:
                 return out
             ctx.set_phase("adwcc")
             yield from settle_wait(ctx, t0)
             return (yield from control_loop(ctx, "adwcc"))
-        if ctx.sc.strategy.hampered == "detour":
+        if pol.detour:
             yield from detour(ctx)
             ctx.set_phase("adwcc")
-        if ctx.member_stops and ctx.sc.strategy.settle == "adwcc":
+        if ctx.member_stops and pol.settle:
             # stopped by a member's hull, most likely still on its leg: loop once the legs
             # near are over, as an unhampered vehicle does (a loop among moving neighbours
             # stops on where they were)
@@ -143,7 +144,7 @@ class Consensus:
     def mission(self, ctx: MotionContext) -> Proc:
         while True:
             out = yield from control_loop(ctx, "consensus")
-            if out != "arrived" or ctx.sc.strategy.consensus_stop == "early":
+            if out != "arrived" or not policy.of(ctx.sc).formation_stop:
                 return out
             yield from hold(ctx)
 

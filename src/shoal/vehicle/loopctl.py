@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shoal import policy
 from shoal.ids import vehicle_ids
 from shoal.scenario import eps_tr
 
@@ -34,7 +35,6 @@ from .detour import escape
 from .estimate import Fixes, inliers
 from .motion import (
     FAR_EPS,
-    MEAN_LAST,
     OUTLIER_FLOOR,
     RECHECK_S,
     RESUME_EPS,
@@ -117,7 +117,7 @@ class LoopController:
         s = yield from loop_scan(ctx, valid, expected, None)
         points = with_hulls(ctx, s)
         seen = _measure(ctx, s)
-        if ctx.sc.strategy.outliers == "reject":
+        if policy.of(ctx.sc).reject_outliers:
             seen = inliers(seen, expected, OUTLIER_FLOOR * ctx.sc.pattern.d_e)
         return Sighting(ctx.loops, ctx.plan.ord_of[ctx.me], seen, expected,
                         obstacle_vectors(points, ctx.sc.vehicle.width_m), eps_tr(ctx.sc),
@@ -135,13 +135,13 @@ class LoopController:
         return step, d
 
     def _stop(self, ctx: MotionContext, d: Decision, fixes: Fixes, eps: float) -> bool:
+        rule = policy.of(ctx.sc).stop
         if d.stop:
             return True
-        if d.estimate is None or ctx.sc.strategy.stop_rule != "mean":
+        if d.estimate is None or not rule.mean:
             return False
         mean = fixes.add(np.asarray(d.estimate, dtype=float))
-        err = float(np.hypot(*d.estimate))
-        return mean is not None and mean < eps and err < MEAN_LAST * eps
+        return rule.mean_stop(mean, float(np.hypot(*d.estimate)), eps)
 
     def _loops(self, ctx: MotionContext, valid, expected) -> Proc:
         sc = ctx.sc

@@ -29,7 +29,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from shoal import wire
+from shoal import policy, wire
 from shoal.ids import vehicle_ids
 from shoal.plugins import PluginError
 from shoal.scenario import Scenario
@@ -226,7 +226,7 @@ class Vehicle:
         p = self.p
         p.counters["frames_ok"] += res.frames_ok
         p.counters["headings_missed"] += res.headings_missed
-        rock = rocks.entries(res.obstacles) if self.sc.strategy.rocks == "share" else []
+        rock = rocks.entries(res.obstacles) if policy.of(self.sc).share_rocks else []
         own = self.tables.set_own(res.entries() + rock)
         p.set_phase("share")
         self.beats.sharing_started()

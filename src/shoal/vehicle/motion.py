@@ -105,9 +105,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shoal import wire
+from shoal import policy, wire
 from shoal.graphs import components, pairs_within
 from shoal.ids import vehicle_ids
+from shoal.policy import MEAN_LAST  # noqa: F401  (x eps_tr: the latest estimate of a mean stop)
 from shoal.scenario import Scenario, eps_tr
 
 from .detour import escape
@@ -121,7 +122,6 @@ SECTOR_TARGETS = 4
 OUTLIER_FLOOR = 0.3  # x d_e: an e_ij closer than this to the median is never an outlier
 SETTLE_SPEED = 0.9  # x max_speed: the pace of a leg assumed by the settle wait
 SETTLE_MARGIN_S = 2.0
-MEAN_LAST = 1.5  # x eps_tr: the mean stop also wants the latest estimate this close
 FAR_EPS = 3.0  # x eps_tr: beyond, strategy.step "estimate" moves by the undamped estimate
 SECTOR_RANGE = 0.8  # x camera range: neighbours expected farther are not aimed at
 GIVE_WAY_S = 3.0  # s: a transit stopped by a member's hull waits this long (x 1 .. 1.75)
@@ -282,9 +282,9 @@ def loop_scan(ctx: MotionContext, valid, expected: dict, est: np.ndarray | None
     """The scan of one loop: 24 frames, or (``loop_scan = "sector"`` and an estimate of the
     way to the slot) the sectors of the expected neighbours, completed by the full scan
     when it sees too few of them (module doc)."""
-    sc = ctx.sc
-    sweep = sc.strategy.scan_motion == "sweep"
-    if sc.strategy.loop_scan == "sector" and est is not None:
+    sc, pol = ctx.sc, policy.of(ctx.sc)
+    sweep = pol.sweep
+    if pol.sector_scan and est is not None:
         exp = np.asarray(list(expected.values()), dtype=float).reshape(-1, 2) + est
         d = np.hypot(exp[:, 0], exp[:, 1])
         ok = (d > sc.camera.min_range_m + 0.3) & (d < SECTOR_RANGE * sc.camera.range_m)
@@ -322,18 +322,19 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
     loop_clear = min(sc.strategy.clearance_m, r)
     cut = False  # the last move, aimed at a free goal, was cut short
     # the baseline keeps its own (uniform, nearly undamped) step: no far steps
-    far_steps = sc.strategy.step == "estimate" and phase == "adwcc"
+    pol = policy.of(sc)
+    far_steps = pol.far_steps and phase == "adwcc"
     while ctx.loops < sc.strategy.max_loops:
         ctx.loops += 1
         s = yield from loop_scan(ctx, valid, expected, est)
         points = with_hulls(ctx, s)
         obst = obstacle_vectors(points, link)
         seen = _measure(ctx, s)
-        if sc.strategy.outliers == "reject":
+        if pol.reject_outliers:
             seen = inliers(seen, expected, OUTLIER_FLOOR * d_e)
         u = update(own_ord, seen, expected, obst, e_hat, r=r,
-                   q=sc.strategy.q, c=sc.strategy.c, eps_tr=eps, stop_rule=sc.strategy.stop_rule,
-                   beta_mode=sc.strategy.beta)
+                   q=sc.strategy.q, c=sc.strategy.c, eps_tr=eps, stop_rule=pol.stop,
+                   beta_mode=pol.beta)
         step, err = np.asarray(u.step, dtype=float), float(np.hypot(*u.error))
         blocked = False
         if not u.neighbours:  # nobody of the plan in view: dead reckoning towards the slot
@@ -346,8 +347,8 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
         else:
             est = np.asarray(u.error, dtype=float)
             blocked = blocked_slot(obst, est, r)
-            mean = fixes.add(est) if sc.strategy.stop_rule == "mean" else None
-            if u.stop or (mean is not None and mean < eps and err < MEAN_LAST * eps):
+            mean = fixes.add(est) if pol.stop.mean else None
+            if u.stop or pol.stop.mean_stop(mean, err, eps):
                 ctx.last_error = err if u.stop else mean
                 ctx.log.append(f"loop {ctx.loops}: stop, err {err:.3f} mean {mean} "
                                f"sees {list(u.neighbours)}")
