@@ -32,6 +32,7 @@ from shoal.scenario import eps_tr
 
 from .detour import detour
 from .estimate import inliers
+from .loop import control_loop
 from .motion import (
     OUTLIER_FLOOR,
     RECHECK_S,
@@ -42,7 +43,6 @@ from .motion import (
     MotionContext,
     Proc,
     _measure,
-    control_loop,
     loop_scan,
     transit,
 )

@@ -107,14 +107,11 @@ import numpy as np
 
 from shoal import policy, wire
 from shoal.graphs import components, pairs_within
-from shoal.ids import vehicle_ids
 from shoal.policy import MEAN_LAST  # noqa: F401  (x eps_tr: the latest estimate of a mean stop)
 from shoal.scenario import Scenario, eps_tr
 
-from .detour import escape
-from .estimate import STUCK_LOOPS, Fixes, Progress, blocked_slot, free_goal, inliers
 from .planning import Algorithms, EpochPlan
-from .primitives import Move, MoveResult, Request, Wait, corridor_blocked, heading_of, unit
+from .primitives import Move, MoveResult, Request, Wait, corridor_blocked, heading_of
 from .scan import ScanResult, frame_points, hull_outline, scan, sector_headings
 
 CORRIDOR_MARGIN_M = 0.25
@@ -305,102 +302,3 @@ def loop_scan(ctx: MotionContext, valid, expected: dict, est: np.ndarray | None
     s = yield from scan(ctx.me, valid, ctx.compass(), sweep=sweep)
     ctx.frames += s.frames_ok + s.retries if sweep else 24
     return s
-
-
-def control_loop(ctx: MotionContext, phase: str) -> Proc:
-    """Alg. 2 (``phase`` "adwcc") or the consensus baseline (``phase`` "consensus")."""
-    ctx.set_phase(phase)
-    sc, me = ctx.sc, ctx.me
-    update = ctx.algo.adwcc if phase == "adwcc" else ctx.algo.consensus
-    expected = ctx.plan.expected(me)
-    own_ord = ctx.plan.ord_of[me]
-    eps, d_e, link, r = eps_tr(sc), sc.pattern.d_e, sc.vehicle.width_m, sc.vehicle.length_m
-    standoff = 0.5 * math.hypot(r, sc.vehicle.width_m) + CORRIDOR_MARGIN_M
-    valid = {int(v) for v in vehicle_ids(sc.swarm.count)}  # members are neighbours, the others obstacles
-    prog, e_hat, fixes = Progress(2 * eps), None, Fixes()
-    est = ctx.slot - ctx.position()
-    loop_clear = min(sc.strategy.clearance_m, r)
-    cut = False  # the last move, aimed at a free goal, was cut short
-    # the baseline keeps its own (uniform, nearly undamped) step: no far steps
-    pol = policy.of(sc)
-    far_steps = pol.far_steps and phase == "adwcc"
-    while ctx.loops < sc.strategy.max_loops:
-        ctx.loops += 1
-        s = yield from loop_scan(ctx, valid, expected, est)
-        points = with_hulls(ctx, s)
-        obst = obstacle_vectors(points, link)
-        seen = _measure(ctx, s)
-        if pol.reject_outliers:
-            seen = inliers(seen, expected, OUTLIER_FLOOR * d_e)
-        u = update(own_ord, seen, expected, obst, e_hat, r=r,
-                   q=sc.strategy.q, c=sc.strategy.c, eps_tr=eps, stop_rule=pol.stop,
-                   beta_mode=pol.beta)
-        step, err = np.asarray(u.step, dtype=float), float(np.hypot(*u.error))
-        blocked = False
-        if not u.neighbours:  # nobody of the plan in view: dead reckoning towards the slot
-            step = ctx.slot - ctx.position()
-            err = float(np.hypot(*step))
-            est = step
-            if err < eps:
-                ctx.log.append(f"loop {ctx.loops}: nobody in view, at the dead-reckoned slot")
-                return "arrived"
-        else:
-            est = np.asarray(u.error, dtype=float)
-            blocked = blocked_slot(obst, est, r)
-            mean = fixes.add(est) if pol.stop.mean else None
-            if u.stop or pol.stop.mean_stop(mean, err, eps):
-                ctx.last_error = err if u.stop else mean
-                ctx.log.append(f"loop {ctx.loops}: stop, err {err:.3f} mean {mean} "
-                               f"sees {list(u.neighbours)}")
-                return "arrived"
-            if far_steps and err > FAR_EPS * eps:  # far: the undamped estimate
-                step = est + np.asarray(u.obstacle_push, dtype=float)
-            if blocked:  # a rock by the slot (module doc)
-                goal = free_goal(points, est, standoff)
-                clear = not bool(np.any(goal != est))
-                # the slot, not the way to it: the free spot lies by the slot
-                blocked = not clear and float(np.hypot(*(goal - est))) < 2 * r + standoff
-                if clear or blocked:  # straight to it: the way keeps the standoff, and the
-                    step = goal  # obstacle term would hold the vehicle off a free slot
-        ctx.last_error = err
-        ctx.log.append(f"loop {ctx.loops}: sees {list(u.neighbours)} err {err:.3f} "
-                       f"step {float(np.hypot(*step)):.3f}" + (" slot blocked" if blocked else ""))
-        near = bool(len(obst)) and float(np.min(np.hypot(obst[:, 0], obst[:, 1]))) \
-            < 2 * sc.strategy.clearance_m
-        stuck = prog.observe(err, step, near and not blocked and err > FAR_EPS * eps, near)
-        # the free spot of a blocked slot lies within 2 r + standoff of it: only there can
-        # a cut move or no progress mean "the rock by the slot"; farther away it is
-        # something in the way (a parked hull the free goal does not know): go round it
-        by_slot = err < 2 * r + 2 * standoff
-        if blocked and (float(np.hypot(*step)) < eps
-                        or by_slot and (prog.since_best >= STUCK_LOOPS or cut)):
-            ctx.slot_blocked = True
-            ctx.log.append(f"loop {ctx.loops}: stop by the obstacle, slot blocked")
-            return "arrived"
-        if blocked and not by_slot and (cut or prog.since_best >= STUCK_LOOPS):
-            stuck, blocked = True, False
-            ctx.log.append(f"loop {ctx.loops}: {err:.2f} m from a blocked slot, no way: escape")
-        if stuck and not blocked:
-            goal = step / max(np.hypot(*step), 1e-9) * max(err, float(np.hypot(*step)))
-            yield from escape(ctx, points, goal)
-            prog.reset()
-            fixes.clear()
-            e_hat, est = None, None
-            continue
-        n = float(np.hypot(*step))
-        if n > d_e:
-            step, n = step * (d_e / n), d_e
-        if n < 1e-3:
-            continue
-        e_hat = step
-        h = heading_of(step)
-        res = yield Move(n, h, ctx.watch(h, n, loop_clear))
-        if isinstance(res, MoveResult):
-            prog.moved(res, n)
-            cut = blocked and prog.short_moves >= 1
-            fixes.moved(unit(h) * res.travelled_m, FAR_EPS * eps)
-            if est is not None:
-                est = est - unit(h) * res.travelled_m
-    ctx.gave_up = True
-    ctx.log.append(f"gave up after {ctx.loops} loops")
-    return "gave_up"

@@ -17,7 +17,8 @@ from shoal.scenario import Scenario
 
 from .controllers import mission
 from .driver import Driver
-from .motion import MotionContext, control_loop
+from .loop import control_loop
+from .motion import MotionContext
 from .planning import Algorithms, EpochPlan
 from .port import Port
 from .scan import ScanResult, scan
