@@ -67,11 +67,11 @@ def main(argv=None) -> int:
     cases = [(n.split(":")[0], int(n.split(":")[1])) for n in a.names] or CASES
     with ThreadPoolExecutor(a.jobs) as pool:
         out = list(pool.map(lambda c: digest(c[0], c[1], a.sets, _faults(c)), cases))
-    got = {_key(c): d for c, (d, _) in zip(cases, out)}
+    got = {_key(c): d for c, (d, _) in zip(cases, out, strict=True)}
     want = json.loads(a.check.read_text()) if a.check else {}
     bad = 0
     print(f"{'case':<28} {'digest':<18} {'t_cvg':>7}  check")
-    for (key, d), (_, s) in zip(got.items(), out):
+    for (key, d), (_, s) in zip(got.items(), out, strict=True):
         mark = "" if not want else ("same" if want.get(key) == d else "CHANGED")
         bad += mark == "CHANGED"
         t = s.get("t_cvg_s")
