@@ -6,7 +6,7 @@
 
 Each run is ``shoal run NAME --inproc --seed S`` in its own process; the digest
 is the SHA-256 of its ``summary.json`` without the wall-clock keys
-(:func:`shoal.launch.summary.without_wall_clock`, the output folder's name replaced), so two digests are equal exactly when the
+(:func:`shoal.launch.analysis.summary.without_wall_clock`, the output folder's name replaced), so two digests are equal exactly when the
 runs are bit for bit the same.  ``--jobs`` runs that many at once (default 2: two cores).
 """
 
@@ -21,7 +21,7 @@ import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from shoal.launch import summary as sm
+from shoal.launch.analysis import summary as sm
 
 CASES = [("paper-blender-6", 1), ("paper-blender-6", 2), ("paper-matlab-10", 1),
          ("paper-matlab-10", 3), ("open-water-10", 1), ("reef-10", 1), ("swarm-21", 1),

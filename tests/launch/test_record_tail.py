@@ -1,15 +1,14 @@
 """The launcher's end-of-record barrier: after the world exits, it drains until every Rx
-the world's report says it published is in the record (launch/run.py
+the world's report says it published is in the record (launch/processes/execute.py
 ``Launch._drain_world_tail``), and says so when they never come."""
 
 import json
 from collections import Counter
 from types import SimpleNamespace
 
-from shoal.launch.recorder import Recorder
-from shoal.launch.run import Launch
-
 from shoal import wire
+from shoal.launch.analysis.recorder import Recorder
+from shoal.launch.processes.launch import Launch
 
 
 class Progress:

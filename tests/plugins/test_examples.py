@@ -8,8 +8,10 @@ import sys
 from argparse import Namespace
 
 import pytest
-from shoal.launch import inproc, scenarios
-from shoal.launch.summary import without_wall_clock
+
+from shoal.launch.analysis.summary import without_wall_clock
+from shoal.launch.inproc import command as inproc
+from shoal.launch.inputs import scenarios
 
 SHOAL = (sys.executable, "-m", "shoal.launch.cli")
 WEDGE = ('pattern.kind="wedge"',)

@@ -8,7 +8,9 @@ import re
 from argparse import Namespace
 
 import pytest
-from shoal.launch import inproc, scenarios
+
+from shoal.launch.inproc import command as inproc
+from shoal.launch.inputs import scenarios
 
 SCENARIO = "paper-blender-6"
 

@@ -1,5 +1,5 @@
 """Credentials at rest: the auth directory's modes, password files, certificates, bad input
-(world/acl.py, src/shoal/secret_io.py, launch/tls.py, launch/credentials.py)."""
+(world/acl.py, src/shoal/secret_io.py, launch/processes/tls.py, launch/processes/credentials.py)."""
 
 import argparse
 import os
@@ -10,10 +10,10 @@ import sys
 import pytest
 from cryptography import x509
 from cryptography.hazmat.primitives.asymmetric import ec
-from shoal.launch import credentials, tls
-from shoal.world import acl
 
 from shoal import secret_io
+from shoal.launch.processes import credentials, tls
+from shoal.world import acl
 
 SHOAL = (sys.executable, "-m", "shoal.launch.cli")
 

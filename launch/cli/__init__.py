@@ -10,19 +10,19 @@ import argparse
 import importlib
 import sys
 
-from shoal.launch import signals
+from shoal.proc import signals
 
 SUBCOMMANDS = {
     "plan": ("shoal.launch.plan", "assign slots from initial positions (no swarm needed)"),
-    "run": ("shoal.launch.run", "launch a swarm: router, world, one process per vehicle"),
-    "auth": ("shoal.launch.auth", "write credentials (and a TLS CA) for processes started by hand"),
-    "report": ("shoal.launch.report", "re-render pictures and tables from a run directory"),
+    "run": ("shoal.launch.cli.run", "launch a swarm: router, world, one process per vehicle"),
+    "auth": ("shoal.launch.processes.auth", "write credentials (and a TLS CA) for processes started by hand"),
+    "report": ("shoal.launch.analysis.report", "re-render pictures and tables from a run directory"),
     "view": ("shoal.launch.view.replay", "replay a run directory's run.mcap in the browser"),
-    "sweep": ("shoal.launch.sweep", "a grid of runs (sizes, seeds, controllers, assignments)"),
+    "sweep": ("shoal.launch.experiments.sweep", "a grid of runs (sizes, seeds, controllers, assignments)"),
     "router": ("shoal.world.router", "the zenoh router process (access control, no logic)"),
     "world": ("shoal.world.process", "the world process (physics, sensors, channel)"),
     "agent": ("shoal.agents.process", "one vehicle process"),
-    "fuzz": ("shoal.launch.fuzz", "a run while random/mutated payloads flood every vehicle key"),
+    "fuzz": ("shoal.launch.experiments.fuzz", "a run while random/mutated payloads flood every vehicle key"),
 }
 
 
@@ -32,12 +32,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     for name, (modname, help_) in SUBCOMMANDS.items():
         p = sub.add_parser(name, help=help_, description=help_)
         if only is None or only == name:
-            try:
-                mod = importlib.import_module(modname)
-            except ModuleNotFoundError as e:
-                if e.name != modname:
-                    raise
-                continue
+            mod = importlib.import_module(modname)
             mod.add_arguments(p)
             p.set_defaults(_module=mod)
     return parser
@@ -58,15 +53,10 @@ def main(argv: list[str] | None = None) -> int:
             signals.exit_on_term()
     parser = build_parser(first if first in SUBCOMMANDS else None)
     args = parser.parse_args(argv)
-    mod = getattr(args, "_module", None)
-    if mod is None:
-        parser.error(f"'{args.command}' is not available in this build")
     try:
-        return int(mod.main(args) or 0)
+        return int(args._module.main(args) or 0)
     finally:
         if entry:
             signals.ignore_late_signals()
 
 
-if __name__ == "__main__":
-    sys.exit(main())
