@@ -41,3 +41,21 @@ def test_a_broken_plugin_is_a_named_failure(tmp_path, faulty, key, plugin, who, 
     assert bad["phase"] == "failed" and bad["counters"].get("plugin_errors", 0) >= 1
     if key == "strategy.controller":  # only vehicle 2 misbehaves: the others carry on
         assert all(v["phase"] != "failed" for v in s["vehicles"] if v["id"] != 2)
+
+
+@pytest.mark.system
+def test_with_processes_too(tmp_path, faulty):
+    """The agent process loads the plugin (PYTHONPATH) and reports its failure; the
+    launcher ends the run on it (processes/launch.py) with the same failure."""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "shoal.launch.cli", "run", SCENARIO, "--rtf",
+                        "max", "--seed", "1", "--progress", "never", "--out",
+                        str(tmp_path / "p"), "--set",
+                        'strategy.controller="shoal_faulty:Raises"'],
+                       capture_output=True, text=True, timeout=600)
+    s = json.loads((tmp_path / "p" / "summary.json").read_text())
+    assert r.returncode == 1 and s["end_reason"] == "failure"
+    assert s["failure"].startswith("vehicle 2: failed: strategy.controller")
+    assert "boom in decide" in r.stderr and s["t_end_s"] < 200.0
