@@ -106,6 +106,8 @@ class Policies:
     reject_outliers: bool  # outliers = "reject"
     share_rocks: bool  # rocks = "share"
     formation_stop: bool  # consensus_stop = "formation": a stopped baseline vehicle holds
+    slot_pace: bool  # share_pace = "slot": under TDMA a heartbeat may go in every own slot
+    commit_complete: bool  # commit = "complete": plan once every table is held
 
 
 _cache: dict = {}
@@ -121,7 +123,8 @@ def of(sc) -> Policies:
             sector_scan=st.loop_scan == "sector", sweep=st.scan_motion == "sweep",
             settle=st.settle == "adwcc", detour=st.hampered == "detour",
             reject_outliers=st.outliers == "reject", share_rocks=st.rocks == "share",
-            formation_stop=st.consensus_stop == "formation")
+            formation_stop=st.consensus_stop == "formation",
+            slot_pace=st.share_pace == "slot", commit_complete=st.commit == "complete")
         if len(_cache) > 64:
             _cache.clear()
     return hit

@@ -110,14 +110,16 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
         "strategy": {"beta": "cosine", "hampered": "detour", "loop_scan": "sector",
                      "step": "estimate", "stop_rule": "mean", "settle": "adwcc",
                      "outliers": "reject", "scan_motion": "sweep", "rocks": "share",
-                     "consensus_stop": "formation"},
+                     "consensus_stop": "formation", "share_pace": "slot",
+                     "commit": "agreed"},
         "noise": {"move": "relative"},
     },
     "paper": {
         "strategy": {"beta": "paper", "hampered": "adwcc", "loop_scan": "full",
                      "step": "adwcc", "stop_rule": "paper", "settle": "none",
                      "outliers": "keep", "scan_motion": "stop", "rocks": "none",
-                     "consensus_stop": "formation"},
+                     "consensus_stop": "formation", "share_pace": "duty",
+                     "commit": "agreed"},
         "noise": {"move": "paper"},
     },
 }

@@ -118,6 +118,17 @@ class Strategy(_S):
     #: when every vehicle's latest check is within eps_tr: a formation-wide stop, fair to
     #: compare with the hybrid); "early" = the first stop ends it (shoal before #15)
     consensus_stop: Literal["formation", "early"] = "formation"
+    #: heartbeats while sharing (shoal.vehicle.pace): "duty" = at most one per 2.5 medium
+    #: costs of one (under TDMA: one per 2.6 frames); "slot" = under TDMA one may go in
+    #: every own slot, and a packet that fits the rest of the slot goes ahead (docs/performance.md)
+    share_pace: Literal["duty", "slot"] = "slot"
+    #: the gate to planning (shoal.vehicle.pace.may_commit): "agreed" = every table held and
+    #: every member known to announce the same digest; "complete" = every table held (the
+    #: announcements go on while moving; a conflict still opens a new epoch).  "agreed" in
+    #: both profiles: "complete" spreads the plans over the sharing tail, and the settle wait
+    #: (counted from the own plan) then let swarm-21 settle on neighbours not yet moved
+    #: (36-76 % distance errors, docs/performance.md "#16")
+    commit: Literal["agreed", "complete"] = "agreed"
 
 
 class Run(_S):

@@ -5,7 +5,8 @@ and - once per ``heartbeat_s`` - how long ago it last heard each roster member (
 buckets), so silence spreads over several hops.  While sharing and not yet planned they go
 every ``SHARE_HB_S`` (they are the negative acknowledgements), and an early one
 (``hbsoon``) follows a change of state after a jitter.  Heartbeats are spaced at least
-``HB_DUTY`` airtimes apart so a big swarm's heartbeats cannot take all of the modem's time.
+``HB_DUTY`` airtimes apart so a big swarm's heartbeats cannot take all of the modem's time,
+or under TDMA with ``strategy.share_pace = "slot"`` one per own slot (shoal.vehicle.pace).
 It owns :class:`Membership` and the timers ``hb`` and ``hbsoon``.
 """
 
@@ -16,16 +17,14 @@ from collections.abc import Callable
 from shoal.scenario import Scenario
 
 from . import acoustic as ac
+from . import pace
 from .membership import Membership
 from .port import Port
-from .radio import CONTROL, GUARD
+from .radio import CONTROL, DATA, GUARD
 
 HB_SOON = (0.3, 1.2)  # s: jitter of an early heartbeat after a state change
 SHARE_HB_S = 3.0  # s: heartbeat period while sharing and not yet planned (they are the NACKs)
-#: heartbeats at most one per HB_DUTY airtimes of a heartbeat: a big swarm's heartbeat
-#: (1000 vehicles: 389 bytes, 6.5 s at 500 bit/s) sent every SHARE_HB_S would take all of the
-#: modem's time and starve the tables (docs/scaling.md); small swarms are not affected
-HB_DUTY = 2.5
+HB_DUTY = pace.HB_DUTY  # strategy.share_pace = "duty" (shoal.vehicle.pace)
 
 
 class Heartbeats:
@@ -62,7 +61,7 @@ class Heartbeats:
         if name == "hbsoon" and p.now < self._last_hb + gap:
             p.timer("hbsoon", self._last_hb + gap)  # too soon for the air: later
             return
-        p.send(self._heartbeat(), CONTROL, "hb")
+        p.send(self._heartbeat(), pace.hb_prio(p.txq.fill, CONTROL, DATA), "hb")
         self._last_hb = p.now
         if name == "hb":
             hb = self.sc.strategy.heartbeat_s
@@ -77,7 +76,7 @@ class Heartbeats:
         n = len(self.p.roster)
         if self._gap[0] != n:
             size = ac.hb_size(n, ac.best_age_bits(n, self.sc.channel.max_packet_bytes))
-            self._gap = (n, HB_DUTY * GUARD * self.p.txq.cost(size))
+            self._gap = (n, pace.hb_gap(self.sc, self.p.txq.mac, self.p.txq.cost(size), GUARD))
         return self._gap[1]
 
     def _heartbeat(self) -> bytes:
