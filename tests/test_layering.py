@@ -53,11 +53,8 @@ LAUNCH_MAY_IMPORT = {
 MAX_FILE_LINES, MAX_FUNCTION_LINES = 400, 60
 #: today's offenders in src/shoal, being reduced by the [house] vehicle / policy steps; the
 #: lead empties this list (launch/, world/, agents/, proc/ have none and may get none)
-SRC_ALLOWED = {
-    "src/shoal/scenario.py": "file",              # 501 lines: the schema, split by [house] step 3
-    "src/shoal/vehicle/motion.py": "file",        # 483 lines: control loop policies, step 3
-    "src/shoal/vehicle/motion.py:control_loop": "function",  # 96 lines: step 3's policies
-}
+SRC_ALLOWED: dict[str, str] = {}  # emptied by [plugins]: scenario.py split (schema.py),
+# motion.py's loop moved to vehicle/loop.py in steps of at most 60 lines
 
 
 @dataclass

@@ -58,9 +58,10 @@ def add_arguments(p) -> None:
     p.add_argument("--seeds", default="1", metavar="K | A-B | S1,S2",
                    help="K seeds 1..K, a range A-B, or a list (default 1)")
     p.add_argument("--controller", default=None, metavar="C1,C2",
-                   help=f"controllers ({', '.join(sc.CONTROLLERS)}; default: the scenario's)")
+                   help=f"controllers ({', '.join(sc.CONTROLLERS)} or plugins, docs/plugins.md; "
+                   "default: the scenario's)")
     p.add_argument("--assign", default=None, metavar="A1,A2",
-                   help=f"assignments ({', '.join(sc.ASSIGNMENTS)}; default: the scenario's)")
+                   help=f"assignments ({', '.join(sc.ASSIGNMENTS)} or plugins; default: the scenario's)")
     p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                    help="override a scenario key in every run (repeatable)")
     p.add_argument("--obstacles", type=int, default=None, metavar="K",

@@ -215,7 +215,8 @@ class Launch:
                 time.sleep(0.005)
 
     def _run_over(self) -> bool:
-        """The run ends here: formation complete (launcher-decided), max_sim_s, a signal."""
+        """The run ends here: formation complete (launcher-decided), max_sim_s, a vehicle's
+        plugin failure, a signal."""
         if not self.auto_stop and self.state.complete() \
                 and self.injector.settled(self.state) \
                 and not any(hold(self) for hold in self.holds):
@@ -224,6 +225,10 @@ class Launch:
             return True
         if self.state.t >= self.s.run.max_sim_s:
             self.end_reason = f"max_sim_s ({self.s.run.max_sim_s:g} s) reached"
+            return True
+        failed = self.state.plugin_failure()  # a vehicle's plugin broke (shoal.plugins)
+        if failed:
+            self.failure, self.end_reason = failed, "failure"
             return True
         if self.interrupted():
             self.end_reason = f"interrupted ({self.interrupted.signal})"

@@ -29,8 +29,9 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from shoal import wire
+from shoal import policy, wire
 from shoal.ids import vehicle_ids
+from shoal.plugins import PluginError
 from shoal.scenario import Scenario
 
 from . import acoustic as ac
@@ -227,7 +228,7 @@ class Vehicle:
         p = self.p
         p.counters["frames_ok"] += res.frames_ok
         p.counters["headings_missed"] += res.headings_missed
-        rock = rocks.entries(res.obstacles) if self.sc.strategy.rocks != "none" else []
+        rock = rocks.entries(res.obstacles) if policy.of(self.sc).share_rocks else []
         own = self.tables.set_own(res.entries() + rock)
         p.set_phase("share")
         self.beats.sharing_started()
@@ -252,6 +253,9 @@ class Vehicle:
         p, sh = self.p, self.sharing
         try:
             plan = make_plan(sh.tables, p.roster, p.epoch, sh.digest, self.sc, self.algo)
+        except PluginError as e:  # a plugin broke its contract: the run's failure
+            self._failed(str(e))
+            return
         except Exception as e:  # a planning failure must not kill the vehicle
             p.counters["plan_errors"] += 1
             self.note = f"plan failed: {type(e).__name__}: {e}"[:200]
@@ -284,7 +288,17 @@ class Vehicle:
         out, p.out = p.out, []
         return out
 
+    def _failed(self, why: str) -> None:
+        """A plugin failed (:mod:`shoal.plugins`): say so in phase "failed" (the launcher
+        ends the run with it, naming this vehicle) and stay alive."""
+        self.p.counters["plugin_errors"] += 1
+        self.note = f"failed: {why}"[:300]
+        self.p.set_phase("failed")
+
     def _mission_done(self, outcome: str) -> None:
+        if outcome == "failed":
+            self._failed(self.ctx.failure)
+            return
         if outcome == "gave_up":
             self.note = f"gave up after {self.ctx.loops} loops"
         self.p.set_phase("arrived")

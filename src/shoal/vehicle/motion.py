@@ -1,5 +1,7 @@
 """Moving to the slot: transit (Strategy 1 (1)), the ADWCC loop (Alg. 2, Strategy 1 (2)),
-the consensus baseline loop (docs/design.md §8); escapes and detours are in :mod:`.detour`.
+the consensus baseline loop (docs/design.md §8); escapes and detours are in :mod:`.detour`, the
+missions that chain them (the controllers ``hybrid`` and ``consensus``, the settle wait and
+the baseline's hold) in :mod:`.controllers`.
 
 All are generator procedures (see :mod:`.primitives`) driven by the machine.
 
@@ -103,16 +105,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from shoal import wire
+from shoal import policy, wire
 from shoal.graphs import components, pairs_within
-from shoal.ids import vehicle_ids
+from shoal.policy import MEAN_LAST  # noqa: F401  (x eps_tr: the latest estimate of a mean stop)
 from shoal.scenario import Scenario, eps_tr
 
 from . import routes
-from .detour import detour, escape
-from .estimate import STUCK_LOOPS, Fixes, Progress, blocked_slot, free_goal, inliers
 from .planning import Algorithms, EpochPlan
-from .primitives import Move, MoveResult, Request, Wait, corridor_blocked, heading_of, unit
+from .primitives import Move, MoveResult, Request, Wait, corridor_blocked, heading_of
 from .scan import ScanResult, frame_points, hull_outline, scan, sector_headings
 
 CORRIDOR_MARGIN_M = 0.25
@@ -120,7 +120,6 @@ SECTOR_TARGETS = 4
 OUTLIER_FLOOR = 0.3  # x d_e: an e_ij closer than this to the median is never an outlier
 SETTLE_SPEED = 0.9  # x max_speed: the pace of a leg assumed by the settle wait
 SETTLE_MARGIN_S = 2.0
-MEAN_LAST = 1.5  # x eps_tr: the mean stop also wants the latest estimate this close
 FAR_EPS = 3.0  # x eps_tr: beyond, strategy.step "estimate" moves by the undamped estimate
 SECTOR_RANGE = 0.8  # x camera range: neighbours expected farther are not aimed at
 GIVE_WAY_S = 3.0  # s: a transit stopped by a member's hull waits this long (x 1 .. 1.75)
@@ -155,6 +154,7 @@ class MotionContext:
     last_error: float | None = None
     last_obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     log: list[str] = field(default_factory=list)
+    failure: str = ""  # why a plugin controller's mission failed (shoal.plugins.guarded)
 
     @property
     def half_width(self) -> float:
@@ -288,9 +288,9 @@ def loop_scan(ctx: MotionContext, valid, expected: dict, est: np.ndarray | None
     """The scan of one loop: 24 frames, or (``loop_scan = "sector"`` and an estimate of the
     way to the slot) the sectors of the expected neighbours, completed by the full scan
     when it sees too few of them (module doc)."""
-    sc = ctx.sc
-    sweep = sc.strategy.scan_motion == "sweep"
-    if sc.strategy.loop_scan == "sector" and est is not None:
+    sc, pol = ctx.sc, policy.of(ctx.sc)
+    sweep = pol.sweep
+    if pol.sector_scan and est is not None:
         exp = np.asarray(list(expected.values()), dtype=float).reshape(-1, 2) + est
         d = np.hypot(exp[:, 0], exp[:, 1])
         ok = (d > sc.camera.min_range_m + 0.3) & (d < SECTOR_RANGE * sc.camera.range_m)
@@ -311,182 +311,3 @@ def loop_scan(ctx: MotionContext, valid, expected: dict, est: np.ndarray | None
     s = yield from scan(ctx.me, valid, ctx.compass(), sweep=sweep)
     ctx.frames += s.frames_ok + s.retries if sweep else 24
     return s
-
-
-def control_loop(ctx: MotionContext, phase: str) -> Proc:
-    """Alg. 2 (``phase`` "adwcc") or the consensus baseline (``phase`` "consensus")."""
-    ctx.set_phase(phase)
-    sc, me = ctx.sc, ctx.me
-    update = ctx.algo.adwcc if phase == "adwcc" else ctx.algo.consensus
-    expected = ctx.plan.expected(me)
-    own_ord = ctx.plan.ord_of[me]
-    eps, d_e, link, r = eps_tr(sc), sc.pattern.d_e, sc.vehicle.width_m, sc.vehicle.length_m
-    standoff = 0.5 * math.hypot(r, sc.vehicle.width_m) + CORRIDOR_MARGIN_M
-    valid = {int(v) for v in vehicle_ids(sc.swarm.count)}  # members are neighbours, the others obstacles
-    prog, e_hat, fixes = Progress(2 * eps), None, Fixes()
-    est = ctx.slot - ctx.position()
-    loop_clear = min(sc.strategy.clearance_m, r)
-    cut = False  # the last move, aimed at a free goal, was cut short
-    # the baseline keeps its own (uniform, nearly undamped) step: no far steps
-    far_steps = sc.strategy.step == "estimate" and phase == "adwcc"
-    while ctx.loops < sc.strategy.max_loops:
-        ctx.loops += 1
-        s = yield from loop_scan(ctx, valid, expected, est)
-        points = with_hulls(ctx, s)
-        obst = obstacle_vectors(points, link)
-        seen = _measure(ctx, s)
-        if sc.strategy.outliers == "reject":
-            seen = inliers(seen, expected, OUTLIER_FLOOR * d_e)
-        u = update(own_ord, seen, expected, obst, e_hat, r=r,
-                   q=sc.strategy.q, c=sc.strategy.c, eps_tr=eps, stop_rule=sc.strategy.stop_rule,
-                   beta_mode=sc.strategy.beta)
-        step, err = np.asarray(u.step, dtype=float), float(np.hypot(*u.error))
-        blocked = False
-        if not u.neighbours:  # nobody of the plan in view: dead reckoning towards the slot
-            step = ctx.slot - ctx.position()
-            err = float(np.hypot(*step))
-            est = step
-            if err < eps:
-                ctx.log.append(f"loop {ctx.loops}: nobody in view, at the dead-reckoned slot")
-                return "arrived"
-        else:
-            est = np.asarray(u.error, dtype=float)
-            blocked = blocked_slot(obst, est, r)
-            mean = fixes.add(est) if sc.strategy.stop_rule == "mean" else None
-            if u.stop or (mean is not None and mean < eps and err < MEAN_LAST * eps):
-                ctx.last_error = err if u.stop else mean
-                ctx.log.append(f"loop {ctx.loops}: stop, err {err:.3f} mean {mean} "
-                               f"sees {list(u.neighbours)}")
-                return "arrived"
-            if far_steps and err > FAR_EPS * eps:  # far: the undamped estimate
-                step = est + np.asarray(u.obstacle_push, dtype=float)
-            if blocked:  # a rock by the slot (module doc)
-                goal = free_goal(points, est, standoff)
-                clear = not bool(np.any(goal != est))
-                # the slot, not the way to it: the free spot lies by the slot
-                blocked = not clear and float(np.hypot(*(goal - est))) < 2 * r + standoff
-                if clear or blocked:  # straight to it: the way keeps the standoff, and the
-                    step = goal  # obstacle term would hold the vehicle off a free slot
-        ctx.last_error = err
-        ctx.log.append(f"loop {ctx.loops}: sees {list(u.neighbours)} err {err:.3f} "
-                       f"step {float(np.hypot(*step)):.3f}" + (" slot blocked" if blocked else ""))
-        near = bool(len(obst)) and float(np.min(np.hypot(obst[:, 0], obst[:, 1]))) \
-            < 2 * sc.strategy.clearance_m
-        stuck = prog.observe(err, step, near and not blocked and err > FAR_EPS * eps, near)
-        # the free spot of a blocked slot lies within 2 r + standoff of it: only there can
-        # a cut move or no progress mean "the rock by the slot"; farther away it is
-        # something in the way (a parked hull the free goal does not know): go round it
-        by_slot = err < 2 * r + 2 * standoff
-        if blocked and (float(np.hypot(*step)) < eps
-                        or by_slot and (prog.since_best >= STUCK_LOOPS or cut)):
-            ctx.slot_blocked = True
-            ctx.log.append(f"loop {ctx.loops}: stop by the obstacle, slot blocked")
-            return "arrived"
-        if blocked and not by_slot and (cut or prog.since_best >= STUCK_LOOPS):
-            stuck, blocked = True, False
-            ctx.log.append(f"loop {ctx.loops}: {err:.2f} m from a blocked slot, no way: escape")
-        if stuck and not blocked:
-            goal = step / max(np.hypot(*step), 1e-9) * max(err, float(np.hypot(*step)))
-            yield from escape(ctx, points, goal)
-            prog.reset()
-            fixes.clear()
-            e_hat, est = None, None
-            continue
-        n = float(np.hypot(*step))
-        if n > d_e:
-            step, n = step * (d_e / n), d_e
-        if n < 1e-3:
-            continue
-        e_hat = step
-        h = heading_of(step)
-        res = yield Move(n, h, ctx.watch(h, n, loop_clear))
-        if isinstance(res, MoveResult):
-            prog.moved(res, n)
-            cut = blocked and prog.short_moves >= 1
-            fixes.moved(unit(h) * res.travelled_m, FAR_EPS * eps)
-            if est is not None:
-                est = est - unit(h) * res.travelled_m
-    ctx.gave_up = True
-    ctx.log.append(f"gave up after {ctx.loops} loops")
-    return "gave_up"
-
-
-def hold(ctx: MotionContext) -> Generator[Request, object, None]:
-    """A stopped consensus vehicle (``consensus_stop = "formation"``, module doc): arrived,
-    it scans every ``RECHECK_S`` and returns (to loop again) once the undamped estimate of
-    the same update its loop uses is off by more than ``RESUME_EPS`` x eps_tr."""
-    sc, me = ctx.sc, ctx.me
-    ctx.set_phase("arrived")
-    expected, own_ord = ctx.plan.expected(me), ctx.plan.ord_of[me]
-    valid = {int(v) for v in vehicle_ids(sc.swarm.count)}
-    eps = eps_tr(sc)
-    while True:
-        yield Wait(RECHECK_S)
-        s = yield from loop_scan(ctx, valid, expected, np.zeros(2))
-        seen = _measure(ctx, s)
-        if sc.strategy.outliers == "reject":
-            seen = inliers(seen, expected, OUTLIER_FLOOR * sc.pattern.d_e)
-        if not seen:
-            ctx.log.append("re-check: nobody of the plan in view, hold")
-            continue
-        u = ctx.algo.consensus(own_ord, seen, expected, np.zeros((0, 2)), None,
-                               r=sc.vehicle.length_m, eps_tr=eps, stop_rule=sc.strategy.stop_rule)
-        err = float(np.hypot(*u.error))
-        ctx.log.append(f"re-check: err {err:.3f} sees {list(u.neighbours)}")
-        if err > RESUME_EPS * eps:
-            ctx.log.append(f"re-check: err {err:.3f} sees {list(u.neighbours)}: loop again")
-            return
-
-
-def consensus_mission(ctx: MotionContext) -> Proc:
-    """The baseline: consensus loops from the start; with ``consensus_stop = "formation"``
-    a stop is held and re-checked (:func:`hold`), and the loops resume when it fails."""
-    while True:
-        out = yield from control_loop(ctx, "consensus")
-        if out != "arrived" or ctx.sc.strategy.consensus_stop == "early":
-            return out
-        yield from hold(ctx)
-
-
-def transit_all_s(ctx: MotionContext) -> float:
-    """When the members the settle loop will look at (slots within camera range of mine)
-    should have ended their legs, in s after the plan: their longest leg at ``SETTLE_SPEED``
-    of full speed plus a half turn and a margin."""
-    v, me = ctx.sc.vehicle, np.asarray(ctx.plan.slot[ctx.me], dtype=float)
-    reach = SECTOR_RANGE * ctx.sc.camera.range_m
-    legs = [d for j, (d, _) in ctx.plan.legs.items()
-            if float(np.hypot(*(np.asarray(ctx.plan.slot[j], dtype=float) - me))) <= reach]
-    return max(legs, default=0.0) / (SETTLE_SPEED * v.max_speed) + 180.0 / v.yaw_rate_deg_s \
-        + SETTLE_MARGIN_S
-
-
-def _settle_wait(ctx: MotionContext, t0: float) -> Generator[Request, object, None]:
-    """Wait until the members near my slot should have ended their legs (plan at ``t0``)."""
-    now = yield Wait(0.0)
-    if t0 + transit_all_s(ctx) > now:
-        yield Wait(t0 + transit_all_s(ctx) - now)
-
-
-def mission(ctx: MotionContext) -> Proc:
-    """From the plan to the end: hybrid = transit, then (detour and) ADWCC if hampered, and
-    with ``strategy.settle = "adwcc"`` ADWCC loops once the others should have arrived;
-    consensus = consensus loops from the start."""
-    if ctx.sc.strategy.controller == "consensus":
-        return (yield from consensus_mission(ctx))
-    t0 = yield Wait(0.0)
-    out = yield from transit(ctx)
-    if out == "arrived":
-        if ctx.sc.strategy.settle != "adwcc":
-            return out
-        ctx.set_phase("adwcc")
-        yield from _settle_wait(ctx, t0)
-        return (yield from control_loop(ctx, "adwcc"))
-    if ctx.sc.strategy.hampered == "detour":
-        yield from detour(ctx)
-        ctx.set_phase("adwcc")
-    if ctx.member_stops and ctx.sc.strategy.settle == "adwcc":
-        # stopped by a member's hull, most likely still on its leg: loop once the legs near
-        # are over, as an unhampered vehicle does (a loop among moving neighbours stops on
-        # where they were)
-        yield from _settle_wait(ctx, t0)
-    return (yield from control_loop(ctx, "adwcc"))

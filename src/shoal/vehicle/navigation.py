@@ -15,8 +15,10 @@ import numpy as np
 from shoal import wire
 from shoal.scenario import Scenario
 
+from .controllers import mission
 from .driver import Driver
-from .motion import MotionContext, control_loop, mission
+from .loop import control_loop
+from .motion import MotionContext
 from .planning import Algorithms, EpochPlan
 from .port import Port
 from .scan import ScanResult, scan

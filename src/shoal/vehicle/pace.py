@@ -21,6 +21,7 @@ Pure: sizes and the scenario come in, no clock.
 
 from __future__ import annotations
 
+from shoal import policy
 from shoal.scenario import Scenario
 
 from .mac import NoMac, Tdma
@@ -35,7 +36,7 @@ FILL_LOOKAHEAD = 8
 
 def slotted(sc: Scenario, mac: NoMac) -> bool:
     """True when ``share_pace = "slot"`` applies: the switch is on and the MAC is TDMA."""
-    return sc.strategy.share_pace == "slot" and isinstance(mac, Tdma)
+    return policy.of(sc).slot_pace and isinstance(mac, Tdma)
 
 
 def hb_gap(sc: Scenario, mac: NoMac, medium_cost: float, guard: float) -> float:
@@ -96,7 +97,7 @@ def may_commit(sc: Scenario, sharing) -> bool:
     replans - the same recovery as before the commit, begun later and from where the
     vehicles got to.  What it saves is the wait for the announcements (on one shared TDMA
     medium 2-5 frames, 25-60 s at N = 10)."""
-    if sc.strategy.commit == "complete":
+    if policy.of(sc).commit_complete:
         return sharing.complete and not sharing.conflict()
     return sharing.agreed()
 
@@ -104,4 +105,4 @@ def may_commit(sc: Scenario, sharing) -> bool:
 def watch_conflict(sc: Scenario) -> bool:
     """Whether a committed vehicle still checks its epoch's digests for a conflict (only
     when it may have committed before the agreement, ``strategy.commit = "complete"``)."""
-    return sc.strategy.commit == "complete"
+    return policy.of(sc).commit_complete
