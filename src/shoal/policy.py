@@ -105,7 +105,9 @@ class Policies:
     detour: bool  # hampered = "detour": around the obstacle, on along the leg
     reject_outliers: bool  # outliers = "reject"
     share_rocks: bool  # rocks = "share" | "shift": rock points go into the tables
-    turn_pose: bool  # rocks = "share": the pose may turn to clear them (vehicle/posing.py)
+    #: rocks = "share": the pose may turn to clear known rocks (vehicle/posing.py) and legs
+    #: go around them (vehicle/routes.py); "shift" keeps the pre-#14 least shift only
+    around_rocks: bool
     formation_stop: bool  # consensus_stop = "formation": a stopped baseline vehicle holds
     slot_pace: bool  # share_pace = "slot": under TDMA a heartbeat may go in every own slot
     commit_complete: bool  # commit = "complete": plan once every table is held
@@ -124,7 +126,7 @@ def of(sc) -> Policies:
             sector_scan=st.loop_scan == "sector", sweep=st.scan_motion == "sweep",
             settle=st.settle == "adwcc", detour=st.hampered == "detour",
             reject_outliers=st.outliers == "reject", share_rocks=st.rocks != "none",
-            turn_pose=st.rocks == "share",
+            around_rocks=st.rocks == "share",
             formation_stop=st.consensus_stop == "formation",
             slot_pace=st.share_pace == "slot", commit_complete=st.commit == "complete")
         if len(_cache) > 64:

@@ -169,7 +169,7 @@ def _make_plan(tables: Mapping[int, Sequence[Entry]], roster: Sequence[int], epo
     clearance, shift = hull_clearance(sc), rocks.max_shift(sc.pattern.d_e)
     off, kept = _clear(p, dead, rock, clearance, shift)
     best = None
-    if policy.of(sc).turn_pose and posing.needs_pose(p.slots, rock, clearance) \
+    if policy.of(sc).around_rocks and posing.needs_pose(p.slots, rock, clearance) \
             and not len(kept):  # no shift clears the rocks: turn the pattern (posing.py)
         best = posing.turned(partial(algo.plan, list(members), pts, pat,
                                      method), dead, rock, clearance, shift)

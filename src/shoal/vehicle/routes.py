@@ -38,6 +38,7 @@ import math
 
 import numpy as np
 
+from shoal import policy
 from shoal.graphs import components, pairs_within
 
 #: routes at most this many times the straight leg are searched (longer: straight leg)
@@ -174,7 +175,7 @@ def along(ctx):
     the move that was stopped."""
     from .primitives import Move, MoveResult, heading_of
 
-    if ctx.sc.strategy.rocks != "share" or not ctx.plan.reef:
+    if not policy.of(ctx.sc).around_rocks or not ctx.plan.reef:
         return 0, None
     start = np.asarray(ctx.plan.positions[ctx.me], dtype=float)
     way = route(start, ctx.slot, ctx.plan.reef, route_clearance(ctx))
