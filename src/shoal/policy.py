@@ -75,21 +75,24 @@ DEFAULT_STOP = STOP_RULES["mean"]  # = Strategy.stop_rule's default
 DEFAULT_BETA = BETAS["cosine"]  # = Strategy.beta's default
 
 
+def _named(table: dict, what: str, value, cls):
+    """``table[value]``, or ``value`` itself if it is a ``cls``; ValueError naming the
+    choices."""
+    if isinstance(value, cls):
+        return value
+    if value not in table:
+        raise ValueError(f"{what} must be one of {tuple(table)}, got {value!r}")
+    return table[value]
+
+
 def stop_rule(rule: str | StopRule) -> StopRule:
     """The policy of a name (or the policy itself); ValueError naming the choices."""
-    if isinstance(rule, StopRule):
-        return rule
-    if rule not in STOP_RULES:
-        raise ValueError(f"stop_rule must be one of {tuple(STOP_RULES)}, got {rule!r}")
-    return STOP_RULES[rule]
+    return _named(STOP_RULES, "stop_rule", rule, StopRule)
 
 
 def beta(mode: str | Beta) -> Beta:
-    if isinstance(mode, Beta):
-        return mode
-    if mode not in BETAS:
-        raise ValueError(f"beta mode must be one of {tuple(BETAS)}, got {mode!r}")
-    return BETAS[mode]
+    """The policy of a name (or the policy itself); ValueError naming the choices."""
+    return _named(BETAS, "beta mode", mode, Beta)
 
 
 @dataclass(frozen=True)

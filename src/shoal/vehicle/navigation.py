@@ -57,13 +57,14 @@ class Navigation:
     def rescan(self, ids, done: Callable[[ScanResult], None]) -> None:
         """A new epoch: odometry from here, and a 360-degree scan."""
         self.zero_odometry()
-        self.driver.run(scan(self.p.vid, set(ids), self.compass), self._scanned(done),
+        self.driver.run(scan(self.p.vid, set(ids), self.compass), self._keeping("last_scan", done),
                         self.p.now)
 
-    def _scanned(self, done):
-        def on_done(res: ScanResult) -> None:
-            self.last_scan = res
-            done(res)
+    def _keeping(self, attr: str, done: Callable):
+        """``done`` of a procedure, keeping its result in ``self.<attr>`` first."""
+        def on_done(value) -> None:
+            setattr(self, attr, value)
+            done(value)
         return on_done
 
     def take(self, plan: EpochPlan) -> None:
@@ -74,16 +75,10 @@ class Navigation:
         """Run the plan's mission (or only its controller ``loop`` from here)."""
         self.ctx = self._context(self.plan)
         proc = mission(self.ctx) if loop is None else control_loop(self.ctx, loop)
-        self.driver.run(proc, self._flown(done), self.p.now)
+        self.driver.run(proc, self._keeping("outcome", done), self.p.now)
 
     def zero_odometry(self) -> None:
         self._odo[:] = 0.0
-
-    def _flown(self, done):
-        def on_done(outcome: str) -> None:
-            self.outcome = outcome
-            done(outcome)
-        return on_done
 
     def _context(self, plan: EpochPlan) -> MotionContext:
         me = self.p.vid
