@@ -41,6 +41,8 @@ import numpy as np
 from shoal import policy
 from shoal.graphs import components, pairs_within
 
+from .primitives import Move, MoveResult, heading_of
+
 #: routes at most this many times the straight leg are searched (longer: straight leg)
 DETOUR_FACTOR = 2.5
 #: segments per quarter circle of a buffered rock point (2: an octagon)
@@ -173,8 +175,6 @@ def along(ctx):
     """Transit over the route's waypoints before the slot (a generator procedure, as
     :func:`.motion.transit`): ``(waypoints reached, None)``, or ``(k, MoveResult)`` of
     the move that was stopped."""
-    from .primitives import Move, MoveResult, heading_of
-
     if not policy.of(ctx.sc).around_rocks or not ctx.plan.reef:
         return 0, None
     start = np.asarray(ctx.plan.positions[ctx.me], dtype=float)
