@@ -114,6 +114,7 @@ class Policies:
     formation_stop: bool  # consensus_stop = "formation": a stopped baseline vehicle holds
     slot_pace: bool  # share_pace = "slot": under TDMA a heartbeat may go in every own slot
     commit_complete: bool  # commit = "complete": plan once every table is held
+    settle_heard: bool  # settle_wait = "heard": the near members' plans as heard
 
 
 _cache: dict = {}
@@ -131,7 +132,8 @@ def of(sc) -> Policies:
             reject_outliers=st.outliers == "reject", share_rocks=st.rocks != "none",
             around_rocks=st.rocks == "share",
             formation_stop=st.consensus_stop == "formation",
-            slot_pace=st.share_pace == "slot", commit_complete=st.commit == "complete")
+            slot_pace=st.share_pace == "slot", commit_complete=st.commit == "complete",
+            settle_heard=st.settle_wait == "heard")
         if len(_cache) > 64:
             _cache.clear()
     return hit

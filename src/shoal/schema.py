@@ -131,6 +131,11 @@ class Strategy(_S):
     #: (counted from the own plan) then let swarm-21 settle on neighbours not yet moved
     #: (36-76 % distance errors, docs/performance.md "#16")
     commit: Literal["agreed", "complete"] = "agreed"
+    #: the settle wait before an unhampered vehicle's ADWCC loops (shoal.vehicle.legclock):
+    #: "own" = the near members' longest leg counted from the own plan; "heard" = each near
+    #: member's leg counted from its plan as its heartbeats say (they carry the plan's
+    #: age), over for a member heard past its leg (docs/performance.md "#16")
+    settle_wait: Literal["own", "heard"] = "heard"
 
 
 class Run(_S):

@@ -22,7 +22,10 @@ Kinds:
   held (``have``), members heard announcing the same digest (``agree``); then the sender's
   *freshness* of every member, ``age_bits`` (0, 1, 2 or 4, in the flags) bits each: bucket
   ``k`` means "evidence of life younger than (k + 1) * lost_after / 2**age_bits", the top
-  value "none" (docs/protocol.md, liveness).
+  value "none" (docs/protocol.md, liveness).  With flag ``FLAG_PLAN_AGE`` one more byte
+  follows: how long ago the sender planned, in ``PLAN_AGE_RES`` s steps, saturated at 255
+  (``strategy.settle_wait = "heard"``, shoal.vehicle.legclock); without the flag the packet
+  is the older layout, byte for byte.
 * ``EPOCH`` a coordinator's roster for a new epoch: bitmap over ids 1..8*len.
 * ``JOIN`` a vehicle outside the current epoch (late, restarted, excluded) or in conflict
   asks the coordinator for an epoch that includes it; relayed a bounded number of hops.
@@ -47,8 +50,12 @@ PHASES = ("scan", "share", "plan", "transit", "adwcc", "arrived", "consensus", "
 PHASE_CODE = {p: k for k, p in enumerate(PHASES)}
 #: HB flag: the sender has planned in this epoch (its digest is final)
 FLAG_COMMITTED = 1
-#: HB flags bits 1-3: log2 of age_bits + 1 (0: no ages)
+#: HB flags bits 1-2: the index of age_bits in AGE_BITS
 AGE_BITS = (0, 1, 2, 4)
+#: HB flag bit 3: a plan-age byte ends the body (shoal.vehicle.legclock)
+FLAG_PLAN_AGE = 8
+#: s per step of the plan-age byte (255 steps: "at least 127.5 s ago")
+PLAN_AGE_RES = 0.5
 #: JOIN reasons
 JOIN_IN, JOIN_CONFLICT = 0, 1
 
@@ -106,6 +113,9 @@ class Heartbeat:
     have_mask: int = field(default=-1, compare=False, repr=False)
     agree_mask: int = field(default=-1, compare=False, repr=False)
     ages_arr: np.ndarray | None = field(default=None, compare=False, repr=False)
+    #: s since the sender planned (a multiple of PLAN_AGE_RES, at most 255 of them); None:
+    #: not sent (the older layout)
+    plan_age: float | None = None
 
     def __post_init__(self):
         if self.have_mask < 0:
@@ -262,7 +272,8 @@ def encode_table(epoch: Epoch, origin: int, entries: Sequence[Entry], max_bytes:
 def encode_heartbeat(hb: Heartbeat) -> bytes:
     if hb.age_bits not in AGE_BITS:
         raise ValueError(f"age_bits must be one of {AGE_BITS}")
-    flags = (FLAG_COMMITTED if hb.committed else 0) | (AGE_BITS.index(hb.age_bits) << 1)
+    flags = (FLAG_COMMITTED if hb.committed else 0) | (AGE_BITS.index(hb.age_bits) << 1) \
+        | (FLAG_PLAN_AGE if hb.plan_age is not None else 0)
     body = _HB_HEAD.pack(_kind(HB), hb.epoch[0], hb.epoch[1], PHASE_CODE[hb.phase], flags,
                          hb.digest & 0xFFFFFFFF, hb.nroster)
     for bm in (hb.have, hb.agree):
@@ -273,7 +284,17 @@ def encode_heartbeat(hb: Heartbeat) -> bytes:
         if len(hb.ages) != hb.nroster:
             raise ValueError("heartbeat ages must have one value per roster member")
         body += pack(hb.ages, hb.age_bits)
+    if hb.plan_age is not None:
+        body += bytes((plan_age_steps(hb.plan_age),))
     return _seal(body)
+
+
+def plan_age_steps(age: float) -> int:
+    """The plan-age byte of ``age`` s: whole ``PLAN_AGE_RES`` steps, rounded down (so the
+    receiver's ``now - age`` is never before the true plan time), 0 .. 255."""
+    if not age >= 0.0:
+        raise ValueError("plan_age must be >= 0")
+    return min(255, int(age / PLAN_AGE_RES))
 
 
 def encode_epoch(epoch: Epoch, roster: Sequence[int]) -> bytes:
@@ -337,15 +358,18 @@ def _dec_hb(body: bytes) -> Heartbeat:
     nb = (n + 7) // 8
     rest = body[_HB_HEAD.size:]
     width = AGE_BITS[(flags >> 1) & 3]
-    if len(rest) != 2 * nb + (n * width + 7) // 8 or phase >= len(PHASES) or flags >> 3:
+    extra = 1 if flags & FLAG_PLAN_AGE else 0
+    if len(rest) != 2 * nb + (n * width + 7) // 8 + extra or phase >= len(PHASES) \
+            or flags >> 4:
         raise ValueError("bad heartbeat")
     full = (1 << n) - 1
     have_mask, agree_mask = (int.from_bytes(rest[k * nb:(k + 1) * nb], "little") & full
                              for k in range(2))
-    ages = unpack(rest[2 * nb:], n, width) if width else ()
+    ages = unpack(rest[2 * nb:len(rest) - extra], n, width) if width else ()
     return Heartbeat((en, ec), PHASES[phase], bool(flags & FLAG_COMMITTED), digest, n,
                      mask_bits(have_mask, n), mask_bits(agree_mask, n), ages, width,
-                     have_mask, agree_mask)
+                     have_mask, agree_mask,
+                     plan_age=rest[-1] * PLAN_AGE_RES if extra else None)
 
 
 def _dec_epoch(body: bytes) -> EpochAnnounce:

@@ -32,6 +32,7 @@ from shoal.scenario import eps_tr
 
 from .detour import detour
 from .estimate import inliers
+from .legclock import heard_wait
 from .loop import control_loop
 from .motion import (
     OUTLIER_FLOOR,
@@ -101,7 +102,12 @@ def transit_all_s(ctx: MotionContext) -> float:
 
 
 def settle_wait(ctx: MotionContext, t0: float) -> Generator[Request, object, None]:
-    """Wait until the members near my slot should have ended their legs (plan at ``t0``)."""
+    """Wait until the members near my slot should have ended their legs (plan at ``t0``):
+    by the own plan (``strategy.settle_wait = "own"``), or by theirs as heard
+    (``"heard"``, :mod:`.legclock`; at most ``lost_after_s`` past the own bound)."""
+    if policy.of(ctx.sc).settle_heard and ctx.peers is not None:
+        yield from heard_wait(ctx, t0 + transit_all_s(ctx) + ctx.sc.strategy.lost_after_s)
+        return
     now = yield Wait(0.0)
     if t0 + transit_all_s(ctx) > now:
         yield Wait(t0 + transit_all_s(ctx) - now)

@@ -31,8 +31,9 @@ class Heartbeats:
     """``view() -> (sharing, committed)`` reads the sharing state a heartbeat reports;
     ``on_beat()`` runs after each periodic heartbeat (the lost-member check)."""
 
-    def __init__(self, port: Port, sc: Scenario, view: Callable, on_beat: Callable[[], None]):
-        self.p, self.sc = port, sc
+    def __init__(self, port: Port, sc: Scenario, view: Callable, on_beat: Callable[[], None],
+                 plan_age: Callable[[], float | None] = lambda: None):
+        self.p, self.sc, self._plan_age = port, sc, plan_age
         self.members = Membership(port.vid, sc.strategy.lost_after_s)
         self._view, self._on_beat = view, on_beat
         self._last_ages = -1e18  # when a heartbeat last carried the age buckets
@@ -90,8 +91,11 @@ class Heartbeats:
         if p.now - self._last_ages >= 0.9 * min(SHARE_HB_S, self.sc.strategy.heartbeat_s):
             bits = ac.best_age_bits(n, self.sc.channel.max_packet_bytes)
             self._last_ages = p.now
+        age = self._plan_age() if committed else None
+        if age is not None and ac.hb_size(n, bits) + 1 > self.sc.channel.max_packet_bytes:
+            age = None  # no room for the plan-age byte: the older layout
         return ac.encode_heartbeat(ac.Heartbeat(
             epoch=p.epoch, phase=p.phase, committed=committed,
             digest=(sh.digest or 0) if sh else 0, nroster=n,
             have=sh.have_bits() if sh else none, agree=sh.agree_bits() if sh else none,
-            ages=self.members.ages(p.roster, p.now, bits), age_bits=bits))
+            ages=self.members.ages(p.roster, p.now, bits), age_bits=bits, plan_age=age))

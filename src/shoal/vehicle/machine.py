@@ -39,6 +39,7 @@ from . import pace, rocks
 from .coordination import Epochs
 from .events import Event, Publish, RxBatch, RxEvent, SenseEvent, Start, TimerEvent, Transmit
 from .heartbeats import Heartbeats
+from .legclock import LegClock
 from .mac import make_mac
 from .navigation import Navigation
 from .planning import Algorithms, EpochPlan, default_algorithms, make_plan
@@ -73,8 +74,10 @@ class Vehicle:
                                                  fill=pace.slotted(sc, mac)),
                           self._publish)
         p.roster = self.ids
-        self.nav = Navigation(p, sc, self.algo)
-        self.beats = Heartbeats(p, sc, self._sharing_view, self._on_beat)
+        self.legs = LegClock()
+        self._planned_at: float | None = None  # when this epoch's plan was made
+        self.nav = Navigation(p, sc, self.algo, self.legs)
+        self.beats = Heartbeats(p, sc, self._sharing_view, self._on_beat, self._plan_age)
         self.tables = TableSharing(p, sc, lambda: self.members.live(p.roster, p.now))
         self.epochs = Epochs(p, sc, self.beats.members, self.ids, self._begin_epoch,
                              self._exclude)
@@ -189,6 +192,14 @@ class Vehicle:
     def _sharing_view(self):
         return self.sharing, self.plan is not None
 
+    def _plan_age(self) -> float | None:
+        """How long ago this epoch's plan was made, for the heartbeats (None: not planned,
+        or ``settle_wait = "own"``: nobody listens, and the heartbeat keeps its older
+        layout)."""
+        if self._planned_at is None or self.plan is None or not policy.of(self.sc).settle_heard:
+            return None
+        return self.p.now - self._planned_at
+
     def _on_beat(self) -> None:
         self.epochs.check_lost()
 
@@ -206,6 +217,8 @@ class Vehicle:
         p.epoch, p.roster = epoch, tuple(sorted(set(roster)))
         self.epochs.saw(epoch)
         self.tables.begin()
+        self.legs.begin()
+        self._planned_at = None
         self.epochs.joiners.clear()
         p.txq.clear(DATA)
         self.tables.reset_backoff()
@@ -262,6 +275,7 @@ class Vehicle:
             p.set_phase("lost")
             return
         self.nav.take(plan)
+        self._planned_at = p.now
         p.counters["plans"] += 1
         self.beats.soon()
         if self.vid not in plan.ord_of:
@@ -346,6 +360,7 @@ class Vehicle:
             p.counters["rx_drop_roster"] += 1
             return
         self.members.report(src, p.now, p.roster, hb.ages_arr, hb.age_bits)
+        self.legs.heard(src, hb, p.now)
         if self.sharing is not None:
             self.tables.on_heartbeat(src, hb)
             self._check_agreement()

@@ -155,6 +155,9 @@ class MotionContext:
     last_obstacles: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     log: list[str] = field(default_factory=list)
     failure: str = ""  # why a plugin controller's mission failed (shoal.plugins.guarded)
+    #: what the heartbeats said of the members' plans and legs (shoal.vehicle.legclock);
+    #: None: not known (benches, controller tests)
+    peers: object | None = None
 
     @property
     def half_width(self) -> float:

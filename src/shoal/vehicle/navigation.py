@@ -25,8 +25,8 @@ from .scan import ScanResult, scan
 
 
 class Navigation:
-    def __init__(self, port: Port, sc: Scenario, algo: Algorithms):
-        self.p, self.sc, self.algo = port, sc, algo
+    def __init__(self, port: Port, sc: Scenario, algo: Algorithms, peers=None):
+        self.p, self.sc, self.algo, self.peers = port, sc, algo, peers
         self.driver = Driver(sc, port.cmd, lambda at: port.timer("cmd", at), self._odometry)
         self.plan: EpochPlan | None = None
         self.plans: dict = {}
@@ -85,4 +85,4 @@ class Navigation:
         return MotionContext(
             me=me, plan=plan, sc=self.sc, algo=self.algo, compass=lambda: self.compass,
             position=lambda: np.asarray(plan.positions[me]) + self._odo,
-            set_phase=self.p.set_phase)
+            set_phase=self.p.set_phase, peers=self.peers)

@@ -1,0 +1,106 @@
+"""When the members near my slot planned and ended their legs: ``strategy.settle_wait``.
+
+With ``settle = "adwcc"`` an unhampered vehicle waits before its ADWCC loops until the
+members whose slots are within camera range of its own should have ended their legs (a
+loop among neighbours still on their way settles on where they were).  Two readings of
+"should have ended" (not a question the paper asks: its Strategy 1 has no settle loop):
+
+* ``"own"`` (profile ``paper``; shoal before #16's second round): the longest of those legs
+  at ``SETTLE_SPEED`` of full speed, plus a half turn and a margin, counted from the
+  vehicle's *own* plan (:func:`shoal.vehicle.controllers.transit_all_s`).  Right when every
+  vehicle plans at about the same time (``strategy.commit = "agreed"``); with
+  ``commit = "complete"`` the plans spread over the sharing tail and early vehicles
+  settled on neighbours that had not moved yet (swarm-21: 36-76 % distance errors).
+* ``"heard"`` (profile ``shoal``): the same bound per member, counted from *that member's*
+  plan as its heartbeats tell it (a committed heartbeat carries how long ago its sender
+  planned, ``acoustic.FLAG_PLAN_AGE``; the estimate ``now - age`` is never before the true
+  plan), and over at once for a member heard in phase ``adwcc`` or ``arrived`` (its leg is
+  over).  A near member not yet heard planning keeps the wait going, up to
+  ``strategy.lost_after_s`` past the own bound (a member that silent is declared lost and
+  a new epoch stops everyone anyway).
+
+:class:`LegClock` keeps what the heartbeats said (pure: times come in); :func:`heard_wait`
+is the wait procedure.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Generator
+
+import numpy as np
+
+from . import acoustic as ac
+from .motion import SECTOR_RANGE, SETTLE_MARGIN_S, SETTLE_SPEED
+from .primitives import Request, Wait
+
+#: heartbeat phases that say "my leg is over" (Hybrid sets "adwcc" before its settle wait)
+PAST_TRANSIT = frozenset({"adwcc", "arrived"})
+#: s: how often a waiting vehicle looks at what it heard again
+POLL_S = 1.0
+
+
+class LegClock:
+    """Per roster member of this epoch: the latest time it can have planned (``planned``)
+    and whether it was heard past its leg (``done``).  Cleared by :meth:`begin`."""
+
+    def __init__(self):
+        self.planned: dict[int, float] = {}
+        self.done: set[int] = set()
+
+    def begin(self) -> None:
+        """A new epoch: nothing heard yet."""
+        self.planned.clear()
+        self.done.clear()
+
+    def heard(self, src: int, hb: ac.Heartbeat, now: float) -> None:
+        """A heartbeat of this epoch from roster member ``src``, received at ``now``.  Each
+        committed heartbeat bounds the plan time from above (``now - plan_age``, or ``now``
+        when the age is not sent); the least bound is kept (the order of hearing does not
+        matter)."""
+        if hb.committed:
+            t = now - (hb.plan_age if hb.plan_age is not None else 0.0)
+            self.planned[src] = min(self.planned.get(src, math.inf), t)
+        if hb.phase in PAST_TRANSIT:
+            self.done.add(src)
+
+    def legs_end(self, legs: dict[int, float], now: float) -> float:
+        """When the legs ``{member: time it needs from its plan}`` should all be over:
+        ``-inf`` for a member heard past its leg, its plan bound plus its time for one heard
+        planning, ``inf`` for one not heard planning yet."""
+        end = -math.inf
+        for j, need in legs.items():
+            if j in self.done:
+                continue
+            end = max(end, self.planned.get(j, math.inf) + need)
+        return end
+
+
+def near_legs(ctx) -> dict[int, float]:
+    """``{member: s from its plan to the end of its leg}`` for the other members whose slots
+    are within the settle loop's camera reach of mine (the same members and the same time
+    as :func:`shoal.vehicle.controllers.transit_all_s`: the leg at ``SETTLE_SPEED`` of full
+    speed, a half turn, a margin)."""
+    v, plan = ctx.sc.vehicle, ctx.plan
+    me = np.asarray(plan.slot[ctx.me], dtype=float)
+    reach = SECTOR_RANGE * ctx.sc.camera.range_m
+    tail = 180.0 / v.yaw_rate_deg_s + SETTLE_MARGIN_S
+    return {j: d / (SETTLE_SPEED * v.max_speed) + tail for j, (d, _) in plan.legs.items()
+            if j != ctx.me
+            and float(np.hypot(*(np.asarray(plan.slot[j], dtype=float) - me))) <= reach}
+
+
+def heard_wait(ctx, cap: float) -> Generator[Request, object, None]:
+    """``settle_wait = "heard"``: wait until every near member's leg should be over by what
+    its heartbeats said (:class:`LegClock` in ``ctx.peers``), at most until ``cap`` (sim
+    time).  Looks again every ``POLL_S``."""
+    legs = near_legs(ctx)
+    while True:
+        now = yield Wait(0.0)
+        due = min(ctx.peers.legs_end(legs, now), cap)
+        if due <= now + 1e-9:
+            return
+        yield Wait(min(due - now, POLL_S))
+
+
+__all__ = ["PAST_TRANSIT", "POLL_S", "LegClock", "heard_wait", "near_legs"]
