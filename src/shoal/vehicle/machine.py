@@ -39,7 +39,7 @@ from . import pace, rocks
 from .coordination import Epochs
 from .events import Event, Publish, RxBatch, RxEvent, SenseEvent, Start, TimerEvent, Transmit
 from .heartbeats import Heartbeats
-from .legclock import LegClock
+from .legclock import PAST_TRANSIT, LegClock
 from .mac import make_mac
 from .navigation import Navigation
 from .planning import Algorithms, EpochPlan, default_algorithms, make_plan
@@ -72,7 +72,7 @@ class Vehicle:
         mac = make_mac(self.vid, sc)
         p = self.p = Port(self.vid, rng, TxQueue(sc.channel.bitrate_bps, mac,
                                                  fill=pace.slotted(sc, mac)),
-                          self._publish)
+                          self._on_phase)
         p.roster = self.ids
         self.legs = LegClock()
         self._planned_at: float | None = None  # when this epoch's plan was made
@@ -184,6 +184,13 @@ class Vehicle:
 
     def _publish(self) -> None:
         self.p.out.append(Publish(self.status()))
+
+    def _on_phase(self) -> None:
+        """A new phase: published; under ``settle_wait = "heard"`` the end of the leg is
+        told soon too (the near members' settle waits listen for it, :mod:`.legclock`)."""
+        self._publish()
+        if self.p.phase in PAST_TRANSIT and policy.of(self.sc).settle_heard:
+            self.beats.soon()
 
     def _on_status(self) -> None:
         self._publish()
