@@ -115,6 +115,7 @@ class Policies:
     slot_pace: bool  # share_pace = "slot": under TDMA a heartbeat may go in every own slot
     commit_complete: bool  # commit = "complete": plan once every table is held
     settle_heard: bool  # settle_wait = "heard": the near members' plans as heard
+    closed_transit: bool  # transit = "closed": settled members seen on the leg correct it
 
 
 _cache: dict = {}
@@ -133,7 +134,7 @@ def of(sc) -> Policies:
             around_rocks=st.rocks == "share",
             formation_stop=st.consensus_stop == "formation",
             slot_pace=st.share_pace == "slot", commit_complete=st.commit == "complete",
-            settle_heard=st.settle_wait == "heard")
+            settle_heard=st.settle_wait == "heard", closed_transit=st.transit == "closed")
         if len(_cache) > 64:
             _cache.clear()
     return hit

@@ -111,7 +111,8 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "step": "estimate", "stop_rule": "mean", "settle": "adwcc",
                      "outliers": "reject", "scan_motion": "sweep", "rocks": "share",
                      "consensus_stop": "formation", "share_pace": "slot",
-                     "commit": "agreed", "settle_wait": "heard"},
+                     "commit": "agreed", "settle_wait": "heard",
+                     "transit": "closed"},
         "noise": {"move": "relative"},
     },
     "paper": {
@@ -119,7 +120,8 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "step": "adwcc", "stop_rule": "paper", "settle": "none",
                      "outliers": "keep", "scan_motion": "stop", "rocks": "none",
                      "consensus_stop": "formation", "share_pace": "duty",
-                     "commit": "agreed", "settle_wait": "own"},
+                     "commit": "agreed", "settle_wait": "own",
+                     "transit": "dead-reckoned"},
         "noise": {"move": "paper"},
     },
 }

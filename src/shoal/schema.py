@@ -136,6 +136,10 @@ class Strategy(_S):
     #: member's leg counted from its plan as its heartbeats say (they carry the plan's
     #: age), over for a member heard past its leg (docs/performance.md "#16")
     settle_wait: Literal["own", "heard"] = "heard"
+    #: a leg: "dead-reckoned" = the planned vector by odometry (Strategy 1 (1)); "closed" =
+    #: members heard past their legs and seen on the way correct the end of the leg by one
+    #: short move (shoal.vehicle.closedloop, docs/performance.md "#16")
+    transit: Literal["dead-reckoned", "closed"] = "closed"
 
 
 class Run(_S):

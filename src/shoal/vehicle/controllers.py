@@ -32,6 +32,7 @@ from shoal.scenario import eps_tr
 
 from .detour import detour
 from .estimate import inliers
+from .closedloop import LegFix
 from .legclock import heard_wait
 from .loop import control_loop
 from .motion import (
@@ -122,8 +123,12 @@ class Hybrid:
     def mission(self, ctx: MotionContext) -> Proc:
         pol = policy.of(ctx.sc)
         t0 = yield Wait(0.0)
+        fix = ctx.fix = LegFix(ctx) if pol.closed_transit else None
         out = yield from transit(ctx)
+        ctx.fix = None
         if out == "arrived":
+            if fix is not None:
+                yield from fix.finish()
             if not pol.settle:
                 return out
             ctx.set_phase("adwcc")

@@ -158,6 +158,9 @@ class MotionContext:
     #: what the heartbeats said of the members' plans and legs (shoal.vehicle.legclock);
     #: None: not known (benches, controller tests)
     peers: object | None = None
+    #: strategy.transit = "closed": the leg's sightings (shoal.vehicle.closedloop.LegFix),
+    #: set by the controller for the leg only
+    fix: object | None = None
 
     @property
     def half_width(self) -> float:
@@ -174,8 +177,10 @@ class MotionContext:
 
     def watch(self, heading: float, total: float, clear: float | None = None
               ) -> Callable[[wire.CameraFrame, float], bool]:
-        """The hamper watch of a move; keeps the obstacle points that stopped it."""
-        return hamper_watch(self, heading, total, clear)
+        """The hamper watch of a move; keeps the obstacle points that stopped it (and,
+        during a closed-loop leg, lets ``fix`` see every frame first)."""
+        w = hamper_watch(self, heading, total, clear)
+        return w if self.fix is None else self.fix.wrap(w)
 
 
 def obstacle_vectors(points, link: float) -> np.ndarray:
