@@ -111,8 +111,8 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "step": "estimate", "stop_rule": "mean", "settle": "adwcc",
                      "outliers": "reject", "scan_motion": "sweep", "rocks": "share",
                      "consensus_stop": "formation", "share_pace": "slot",
-                     "commit": "agreed", "settle_wait": "heard",
-                     "transit": "closed"},
+                     "commit": "complete", "settle_wait": "heard",
+                     "transit": "dead-reckoned"},
         "noise": {"move": "relative"},
     },
     "paper": {

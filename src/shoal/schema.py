@@ -126,11 +126,11 @@ class Strategy(_S):
     share_pace: Literal["duty", "slot"] = "slot"
     #: the gate to planning (shoal.vehicle.pace.may_commit): "agreed" = every table held and
     #: every member known to announce the same digest; "complete" = every table held (the
-    #: announcements go on while moving; a conflict still opens a new epoch).  "agreed" in
-    #: both profiles: "complete" spreads the plans over the sharing tail, and the settle wait
-    #: (counted from the own plan) then let swarm-21 settle on neighbours not yet moved
-    #: (36-76 % distance errors, docs/performance.md "#16")
-    commit: Literal["agreed", "complete"] = "agreed"
+    #: announcements go on while moving; a conflict still opens a new epoch).  "complete"
+    #: spreads the plans over the sharing tail: safe with settle_wait = "heard" only (with
+    #: "own" swarm-21 settled on neighbours not yet moved, 36-76 % distance errors;
+    #: docs/performance.md "#16")
+    commit: Literal["agreed", "complete"] = "complete"
     #: the settle wait before an unhampered vehicle's ADWCC loops (shoal.vehicle.legclock):
     #: "own" = the near members' longest leg counted from the own plan; "heard" = each near
     #: member's leg counted from its plan as its heartbeats say (they carry the plan's
@@ -139,7 +139,7 @@ class Strategy(_S):
     #: a leg: "dead-reckoned" = the planned vector by odometry (Strategy 1 (1)); "closed" =
     #: members heard past their legs and seen on the way correct the end of the leg by one
     #: short move (shoal.vehicle.closedloop, docs/performance.md "#16")
-    transit: Literal["dead-reckoned", "closed"] = "closed"
+    transit: Literal["dead-reckoned", "closed"] = "dead-reckoned"
 
 
 class Run(_S):

@@ -5,8 +5,8 @@ its slot by the odometry's drift, and the settle loops (``settle = "adwcc"``) st
 frames to correct it.  While moving, the camera takes frames anyway (the hamper watch,
 :func:`shoal.vehicle.motion.hamper_watch`), and near the slot it sees the members whose
 slots are near: the same relative measurements an ADWCC loop uses (eq. 6's ``e_ij``).
-For a member ``j`` heard past its leg (:class:`shoal.vehicle.legclock.LegClock`: it sits at
-about its slot, and is not moving any more by much), the sighting ``r_j`` against the
+For a member ``j`` heard arrived (:class:`shoal.vehicle.legclock.LegClock`: its own loops
+put it at its slot among its neighbours, and it does not move any more), the sighting ``r_j`` against the
 plan's expected vector from the dead-reckoned position ``p``,
 ``o_j = r_j - (slot_j - p)``, says how far the dead reckoning is off; each member's latest
 ``o_j`` is kept (the drift grows along the leg: the latest is the best), and when the leg
@@ -55,7 +55,7 @@ class LegFix:
         ctx = self.ctx
         if not frame.ok or not frame.neighbours or ctx.peers is None:
             return
-        pos, done, slot = ctx.position(), ctx.peers.done, ctx.plan.slot
+        pos, done, slot = ctx.position(), ctx.peers.settled, ctx.plan.slot
         gate = OUTLIER_FLOOR * ctx.sc.pattern.d_e
         for d in frame.neighbours:
             if d.id == ctx.me or d.id not in done or d.id not in slot:

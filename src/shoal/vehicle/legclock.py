@@ -41,17 +41,20 @@ POLL_S = 1.0
 
 
 class LegClock:
-    """Per roster member of this epoch: the latest time it can have planned (``planned``)
-    and whether it was heard past its leg (``done``).  Cleared by :meth:`begin`."""
+    """Per roster member of this epoch: the latest time it can have planned (``planned``),
+    whether it was heard past its leg (``done``) and arrived (``settled``: its loops are
+    over, shoal.vehicle.closedloop).  Cleared by :meth:`begin`."""
 
     def __init__(self):
         self.planned: dict[int, float] = {}
         self.done: set[int] = set()
+        self.settled: set[int] = set()
 
     def begin(self) -> None:
         """A new epoch: nothing heard yet."""
         self.planned.clear()
         self.done.clear()
+        self.settled.clear()
 
     def heard(self, src: int, hb: ac.Heartbeat, now: float) -> None:
         """A heartbeat of this epoch from roster member ``src``, received at ``now``.  Each
@@ -63,6 +66,8 @@ class LegClock:
             self.planned[src] = min(self.planned.get(src, math.inf), t)
         if hb.phase in PAST_TRANSIT:
             self.done.add(src)
+        if hb.phase == "arrived":
+            self.settled.add(src)
 
     def legs_end(self, legs: dict[int, float], now: float) -> float:
         """When the legs ``{member: time it needs from its plan}`` should all be over:
