@@ -90,7 +90,7 @@ def test_the_commit_gate_complete_set_against_agreement():
     sh = full(1, tabs)
     assert sh.complete and not sh.agreed()  # nobody's digest heard yet
     complete, _ = make(4, 0, strategy={"commit": "complete"})
-    agreed, _ = make(4, 0)  # the default, both profiles
+    agreed, _ = make(4, 0, strategy={"commit": "agreed"})  # the paper profile's
     assert pace.may_commit(complete, sh) and not pace.may_commit(agreed, sh)
     for v in ROSTER[1:]:
         sh.on_heartbeat(v, hb(full(v, tabs)))

@@ -79,11 +79,12 @@ def fill_pick(heap: list, live: dict, now: float, mac: NoMac, airtime) -> object
 def may_commit(sc: Scenario, sharing) -> bool:
     """The gate to planning (``strategy.commit``): ``"agreed"`` (profile ``paper``) =
     :meth:`shoal.vehicle.share.Sharing.agreed`, every table held and every member known to
-    have announced the same digest (both profiles); ``"complete"`` (opt-in) = every table
-    held.  Not the default: the plans then spread over the sharing tail (swarm-21: 80-260 s
-    after the scan), the settle wait counts from the vehicle's own plan, and early vehicles
-    settled on neighbours that had not moved yet (swarm-21 seeds 1-3: 36-76 % distance
-    errors; docs/performance.md "#16").
+    have announced the same digest; ``"complete"`` (profile ``shoal``) = every table held.
+    The plans then spread over the sharing tail (swarm-21: 80-260 s after the scan); with
+    a settle wait counted from the vehicle's own plan (``settle_wait = "own"``) early
+    vehicles settled on neighbours that had not moved yet (swarm-21 seeds 1-3: 36-76 %
+    distance errors), so "complete" goes with ``settle_wait = "heard"``
+    (:mod:`shoal.vehicle.legclock`; docs/performance.md "#16").
 
     ``"complete"`` plans and moves as soon as this vehicle's set is complete - unless a
     member already announced another digest (a conflict known at completion: a restarted

@@ -16,7 +16,7 @@ Safety rules (argued in docs/protocol.md):
   default) -
   needs every roster table *and* evidence that every member announced the same digest:
   heard directly in its heartbeat, or reported in the ``agree`` bitmap of a member that
-  announced that same digest.  Under ``"complete"`` (opt-in) :attr:`Sharing.complete`
+  announced that same digest.  Under ``"complete"`` (profile ``shoal``) :attr:`Sharing.complete`
   is the gate and :meth:`Sharing.conflict` is watched after the commit too
   (:mod:`shoal.vehicle.pace`; what that weakens: docs/protocol.md "Agreement").
 """
