@@ -134,8 +134,10 @@ class Strategy(_S):
     #: the settle wait before an unhampered vehicle's ADWCC loops (shoal.vehicle.legclock):
     #: "own" = the near members' longest leg counted from the own plan; "heard" = each near
     #: member's leg counted from its plan as its heartbeats say (they carry the plan's
-    #: age), over for a member heard past its leg (docs/performance.md "#16")
-    settle_wait: Literal["own", "heard"] = "heard"
+    #: age), over for a member heard past its leg; "done" = as "heard", or once
+    #: SETTLE_QUORUM near members are heard past their legs, and the loops then count only
+    #: the members heard past their legs (docs/performance.md "#16")
+    settle_wait: Literal["own", "heard", "done"] = "heard"
     #: a leg: "dead-reckoned" = the planned vector by odometry (Strategy 1 (1)); "closed" =
     #: members heard past their legs and seen on the way correct the end of the leg by one
     #: short move (shoal.vehicle.closedloop, docs/performance.md "#16")

@@ -79,9 +79,12 @@ def test_legs_end_is_the_latest_unfinished_bound():
     c.heard(3, beat(age=0.0, phase="arrived"), 11.0)
     assert c.legs_end({2: 5.0, 3: 99.0}, 0.0) == 15.0
     assert c.legs_end({3: 99.0}, 0.0) == -math.inf
-    assert c.legs_end({2: 5.0, 4: 1.0}, 0.0) == math.inf  # 4 not heard planning
+    assert c.legs_end({2: 5.0, 4: 30.0}, 0.0) == 30.0  # 4 out of range: from my plan at 0
+    c.heard_from(4)
+    assert c.legs_end({2: 5.0, 4: 1.0}, 0.0) == math.inf  # 4 in range, not planning yet
+    assert not c.single_hop((1, 2, 3, 4, 5), 1) and c.single_hop((1, 2, 3, 4), 1)
     c.begin()
-    assert c.legs_end({2: 5.0}, 0.0) == math.inf
+    assert c.legs_end({2: 5.0}, 3.0) == 8.0 and not c.direct
 
 
 def _drive(proc, t0, clock, events):
@@ -110,17 +113,20 @@ def test_the_wait_ends_with_the_last_near_leg_or_the_cap():
     ctx = SimpleNamespace(me=1, plan=plan, sc=sc, peers=clock)
     need = near_legs(ctx)
     assert set(need) == {2}  # not me, not the far member
-    # member 2 plans at 40 (heard at 47, age 7): the wait ends at 40 + its need
-    end = _drive(heard_wait(ctx, cap=1e9), 0.0, clock, {47.0: (2, beat(age=7.0))})
+    # member 2 (in range) plans at 40 (heard at 47, age 7): the wait ends at 40 + its need
+    clock.heard_from(2)
+    end = _drive(heard_wait(ctx, 0.0, cap=1e9), 0.0, clock, {47.0: (2, beat(age=7.0))})
     assert end == pytest.approx(40.0 + need[2], abs=1e-6)
     # heard past its leg earlier than the bound: at once (within a poll)
     clock.begin()
-    end = _drive(heard_wait(ctx, cap=1e9), 0.0, clock,
+    end = _drive(heard_wait(ctx, 0.0, cap=1e9), 0.0, clock,
                  {1.0: (2, beat(age=0.0)), 3.5: (2, beat(age=2.5, phase="adwcc"))})
     assert 3.5 <= end <= 4.5 < 1.0 + need[2]
-    # never heard: the cap
+    # never heard (out of range): the own reading; in range but never planning: the cap
     clock.begin()
-    assert _drive(heard_wait(ctx, cap=33.0), 0.0, clock, {}) == pytest.approx(33.0)
+    assert _drive(heard_wait(ctx, 0.0, cap=1e9), 0.0, clock, {}) == pytest.approx(need[2])
+    clock.heard_from(2)
+    assert _drive(heard_wait(ctx, 0.0, cap=33.0), 0.0, clock, {}) == pytest.approx(33.0)
 
 
 @pytest.mark.parametrize("seed", range(2))

@@ -30,10 +30,10 @@ from shoal import plugins, policy
 from shoal.ids import vehicle_ids
 from shoal.scenario import eps_tr
 
+from .closedloop import LegFix
 from .detour import detour
 from .estimate import inliers
-from .closedloop import LegFix
-from .legclock import heard_wait
+from .legclock import SETTLE_QUORUM, heard_wait
 from .loop import control_loop
 from .motion import (
     OUTLIER_FLOOR,
@@ -106,8 +106,10 @@ def settle_wait(ctx: MotionContext, t0: float) -> Generator[Request, object, Non
     """Wait until the members near my slot should have ended their legs (plan at ``t0``):
     by the own plan (``strategy.settle_wait = "own"``), or by theirs as heard
     (``"heard"``, :mod:`.legclock`; at most ``lost_after_s`` past the own bound)."""
-    if policy.of(ctx.sc).settle_heard and ctx.peers is not None:
-        yield from heard_wait(ctx, t0 + transit_all_s(ctx) + ctx.sc.strategy.lost_after_s)
+    pol = policy.of(ctx.sc)
+    if pol.settle_heard and ctx.peers is not None:
+        cap = t0 + transit_all_s(ctx) + ctx.sc.strategy.lost_after_s
+        yield from heard_wait(ctx, t0, cap, SETTLE_QUORUM if pol.settle_done else None)
         return
     now = yield Wait(0.0)
     if t0 + transit_all_s(ctx) > now:

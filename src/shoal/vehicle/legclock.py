@@ -11,6 +11,10 @@ loop among neighbours still on their way settles on where they were).  Two readi
   vehicle plans at about the same time (``strategy.commit = "agreed"``); with
   ``commit = "complete"`` the plans spread over the sharing tail and early vehicles
   settled on neighbours that had not moved yet (swarm-21: 36-76 % distance errors).
+* ``"done"``: as ``"heard"``, or over once ``SETTLE_QUORUM`` near members (all, if
+  fewer) are heard past their legs; the loops then count only members heard past their
+  legs (:func:`only_done`), so an early vehicle settles among those already there and a
+  late one settles on them when it comes, instead of everyone near it waiting for it.
 * ``"heard"`` (profile ``shoal``): the same bound per member, counted from *that member's*
   plan as its heartbeats tell it (a committed heartbeat carries how long ago its sender
   planned, ``acoustic.FLAG_PLAN_AGE``; the estimate ``now - age`` is never before the true
@@ -38,6 +42,9 @@ from .primitives import Request, Wait
 PAST_TRANSIT = frozenset({"adwcc", "arrived"})
 #: s: how often a waiting vehicle looks at what it heard again
 POLL_S = 1.0
+#: settle_wait = "done": this many near members heard past their legs (or all, if fewer)
+#: end the wait
+SETTLE_QUORUM = 2
 
 
 class LegClock:
@@ -49,18 +56,29 @@ class LegClock:
         self.planned: dict[int, float] = {}
         self.done: set[int] = set()
         self.settled: set[int] = set()
+        self.direct: set[int] = set()  # members any packet was heard from in this epoch
 
     def begin(self) -> None:
         """A new epoch: nothing heard yet."""
         self.planned.clear()
         self.done.clear()
         self.settled.clear()
+        self.direct.clear()
+
+    def heard_from(self, src: int) -> None:
+        """Any packet of ``src`` was received (it is in acoustic range)."""
+        self.direct.add(src)
+
+    def single_hop(self, roster, me: int) -> bool:
+        """Every other member of ``roster`` was heard directly in this epoch."""
+        return len(self.direct.intersection(roster) - {me}) >= len(roster) - (me in roster)
 
     def heard(self, src: int, hb: ac.Heartbeat, now: float) -> None:
         """A heartbeat of this epoch from roster member ``src``, received at ``now``.  Each
         committed heartbeat bounds the plan time from above (``now - plan_age``, or ``now``
         when the age is not sent); the least bound is kept (the order of hearing does not
         matter)."""
+        self.direct.add(src)
         if hb.committed:
             t = now - (hb.plan_age if hb.plan_age is not None else 0.0)
             self.planned[src] = min(self.planned.get(src, math.inf), t)
@@ -69,15 +87,19 @@ class LegClock:
         if hb.phase == "arrived":
             self.settled.add(src)
 
-    def legs_end(self, legs: dict[int, float], now: float) -> float:
+    def legs_end(self, legs: dict[int, float], t0: float) -> float:
         """When the legs ``{member: time it needs from its plan}`` should all be over:
         ``-inf`` for a member heard past its leg, its plan bound plus its time for one heard
-        planning, ``inf`` for one not heard planning yet."""
+        planning, ``inf`` for one heard (in range) but not planning yet, and for one never
+        heard directly (out of acoustic range: its heartbeats do not reach me) the own plan
+        ``t0`` plus its time - the ``"own"`` reading, right there because out of range the
+        commit gate is the agreement (:func:`shoal.vehicle.pace.may_commit`)."""
         end = -math.inf
         for j, need in legs.items():
             if j in self.done:
                 continue
-            end = max(end, self.planned.get(j, math.inf) + need)
+            start = self.planned.get(j, math.inf if j in self.direct else t0)
+            end = max(end, start + need)
         return end
 
 
@@ -95,17 +117,30 @@ def near_legs(ctx) -> dict[int, float]:
             and float(np.hypot(*(np.asarray(plan.slot[j], dtype=float) - me))) <= reach}
 
 
-def heard_wait(ctx, cap: float) -> Generator[Request, object, None]:
+def heard_wait(ctx, t0: float, cap: float, quorum: int | None = None
+               ) -> Generator[Request, object, None]:
     """``settle_wait = "heard"``: wait until every near member's leg should be over by what
-    its heartbeats said (:class:`LegClock` in ``ctx.peers``), at most until ``cap`` (sim
-    time).  Looks again every ``POLL_S``."""
+    its heartbeats said (:class:`LegClock` in ``ctx.peers``; own plan at ``t0``), at most
+    until ``cap`` (sim time); with a ``quorum`` (``"done"``) also until that many near members (or all of
+    them, if fewer) are heard past their legs.  Looks again every ``POLL_S``."""
     legs = near_legs(ctx)
+    need = min(quorum, len(legs)) if quorum is not None else None
     while True:
         now = yield Wait(0.0)
-        due = min(ctx.peers.legs_end(legs, now), cap)
-        if due <= now + 1e-9:
+        due = min(ctx.peers.legs_end(legs, t0), cap)
+        if due <= now + 1e-9 or (need and len(ctx.peers.done.intersection(legs)) >= need):
             return
         yield Wait(min(due - now, POLL_S))
 
 
-__all__ = ["PAST_TRANSIT", "POLL_S", "LegClock", "heard_wait", "near_legs"]
+def only_done(ctx, seen: dict) -> dict:
+    """``settle_wait = "done"``: of a loop's sightings (keyed by ord), the members heard past
+    their legs (the others are most likely still on their way: a loop that counted them
+    would settle on where they were)."""
+    done = ctx.peers.done
+    ords = {ctx.plan.ord_of[j] for j in done if j in ctx.plan.ord_of}
+    return {o: p for o, p in seen.items() if o in ords}
+
+
+__all__ = ["PAST_TRANSIT", "POLL_S", "SETTLE_QUORUM", "LegClock", "heard_wait", "near_legs",
+           "only_done"]

@@ -21,6 +21,7 @@ from shoal.scenario import eps_tr
 
 from .detour import escape
 from .estimate import STUCK_LOOPS, Fixes, Progress, blocked_slot, free_goal, inliers
+from .legclock import only_done
 from .motion import (
     CORRIDOR_MARGIN_M,
     FAR_EPS,
@@ -111,6 +112,8 @@ def _sense(ctx: MotionContext, lp: _Loop):
     points = with_hulls(ctx, s)
     obst = obstacle_vectors(points, lp.link)
     seen = _measure(ctx, s)
+    if lp.pol.settle_done and lp.phase == "adwcc" and ctx.peers is not None:
+        seen = only_done(ctx, seen)  # settle_wait = "done" (shoal.vehicle.legclock)
     if lp.pol.reject_outliers:
         seen = inliers(seen, lp.expected, OUTLIER_FLOOR * lp.d_e)
     u = lp.update(lp.own_ord, seen, lp.expected, obst, lp.e_hat, r=lp.r,

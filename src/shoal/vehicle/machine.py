@@ -39,7 +39,7 @@ from . import pace, rocks
 from .coordination import Epochs
 from .events import Event, Publish, RxBatch, RxEvent, SenseEvent, Start, TimerEvent, Transmit
 from .heartbeats import Heartbeats
-from .legclock import PAST_TRANSIT, LegClock
+from .legclock import LegClock
 from .mac import make_mac
 from .navigation import Navigation
 from .planning import Algorithms, EpochPlan, default_algorithms, make_plan
@@ -72,7 +72,7 @@ class Vehicle:
         mac = make_mac(self.vid, sc)
         p = self.p = Port(self.vid, rng, TxQueue(sc.channel.bitrate_bps, mac,
                                                  fill=pace.slotted(sc, mac)),
-                          self._on_phase)
+                          self._publish)
         p.roster = self.ids
         self.legs = LegClock()
         self._planned_at: float | None = None  # when this epoch's plan was made
@@ -185,13 +185,6 @@ class Vehicle:
     def _publish(self) -> None:
         self.p.out.append(Publish(self.status()))
 
-    def _on_phase(self) -> None:
-        """A new phase: published; under ``settle_wait = "heard"`` the end of the leg is
-        told soon too (the near members' settle waits listen for it, :mod:`.legclock`)."""
-        self._publish()
-        if self.p.phase in PAST_TRANSIT and policy.of(self.sc).settle_heard:
-            self.beats.soon()
-
     def _on_status(self) -> None:
         self._publish()
         self.p.timer("status", self.p.now + STATUS_S)
@@ -266,7 +259,7 @@ class Vehicle:
             return
         if sh.conflict():
             self.epochs.conflict()
-        if pace.may_commit(self.sc, sh):
+        if pace.may_commit(self.sc, sh, self.legs.single_hop(self.p.roster, self.vid)):
             self._commit()
 
     def _commit(self) -> None:
@@ -343,6 +336,7 @@ class Vehicle:
             return
         p.counters[_RX_COUNTER[type(pkt)]] += 1  # = f"rx_{ac.kind_of(rx.payload)}"
         self.members.heard(rx.src, p.now)
+        self.legs.heard_from(rx.src)
         if isinstance(pkt, ac.TabFragment):
             if self.tables.on_fragment(pkt):
                 self.beats.soon()

@@ -76,7 +76,7 @@ def fill_pick(heap: list, live: dict, now: float, mac: NoMac, airtime) -> object
     return None
 
 
-def may_commit(sc: Scenario, sharing) -> bool:
+def may_commit(sc: Scenario, sharing, single_hop: bool = True) -> bool:
     """The gate to planning (``strategy.commit``): ``"agreed"`` (profile ``paper``) =
     :meth:`shoal.vehicle.share.Sharing.agreed`, every table held and every member known to
     have announced the same digest; ``"complete"`` (profile ``shoal``) = every table held.
@@ -97,8 +97,15 @@ def may_commit(sc: Scenario, sharing) -> bool:
     commit too and the coordinator opens a new epoch, which stops every vehicle, rescans and
     replans - the same recovery as before the commit, begun later and from where the
     vehicles got to.  What it saves is the wait for the announcements (on one shared TDMA
-    medium 2-5 frames, 25-60 s at N = 10)."""
-    if policy.of(sc).commit_complete:
+    medium 2-5 frames, 25-60 s at N = 10).
+
+    Only where every member is in acoustic range (``single_hop``: this vehicle heard each
+    of them directly in this epoch, :meth:`shoal.vehicle.legclock.LegClock.single_hop`);
+    otherwise the gate is the agreement.  In a multi-hop network the members that complete
+    first are relays of the others' tables: moving off, they cut the chain, and the others
+    - which never complete - declare them lost and split into epochs of their own (a
+    7-vehicle line, 6 m range, 5 m apart: three epochs, tests/vehicle/test_swarm.py)."""
+    if policy.of(sc).commit_complete and single_hop:
         return sharing.complete and not sharing.conflict()
     return sharing.agreed()
 
