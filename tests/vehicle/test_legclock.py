@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from shoal.vehicle import acoustic as ac
-from shoal.vehicle.legclock import LegClock, heard_wait, near_legs
+from shoal.vehicle.legclock import LegClock, heard_wait, near_legs, only_done
 from shoal.vehicle.primitives import Wait
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -157,3 +157,28 @@ def test_an_early_commit_settles_only_after_the_near_legs_are_over(seed):
     for i, t_loop in looped.items():
         for j, n_j in need[i].items():
             assert t_loop + 0.2 >= min(ended.get(j, math.inf), planned[j] + n_j), (i, j)
+
+
+def test_done_ends_the_wait_on_a_quorum_and_loops_count_only_members_past_their_legs():
+    """settle_wait = "done": two near members heard past their legs end the wait though a
+    third one's bound is far; a loop's sightings keep only members heard past their legs."""
+    clock = LegClock()
+    plan = SimpleNamespace(slot={1: (0, 0), 2: (3, 0), 3: (0, 3), 4: (-3, 0)},
+                           legs={j: (9.0, 0.0) for j in (1, 2, 3, 4)},
+                           ord_of={1: 0, 2: 1, 3: 2, 4: 3})
+    sc = SimpleNamespace(vehicle=SimpleNamespace(max_speed=1.0, yaw_rate_deg_s=30.0),
+                         camera=SimpleNamespace(range_m=10.0))
+    ctx = SimpleNamespace(me=1, plan=plan, sc=sc, peers=clock)
+    for j in (2, 3, 4):
+        clock.heard_from(j)
+    clock.heard(4, beat(age=0.0), 0.0)  # 4 planned at 0, still on its leg
+    events = {5.0: (2, beat(age=0.0, phase="adwcc")), 9.0: (3, beat(age=0.0, phase="arrived"))}
+    end = _drive(heard_wait(ctx, 0.0, cap=1e9, quorum=2), 0.0, clock, events)
+    assert 9.0 <= end <= 10.0
+    clock2 = LegClock()
+    for j in (2, 3, 4):
+        clock2.heard_from(j)
+    ctx.peers = clock2  # "heard": 4 in range, never heard planning: the cap
+    assert _drive(heard_wait(ctx, 0.0, cap=50.0, quorum=None), 0.0, clock2, events) == 50.0
+    seen = {1: (3.0, 0.0), 2: (0.0, 3.0), 3: (-3.0, 0.0)}
+    assert only_done(ctx, seen) == {1: (3.0, 0.0), 2: (0.0, 3.0)}  # ords of 2 and 3
