@@ -9,6 +9,7 @@ from pathlib import Path
 
 from shoal import exitcodes, plugins
 from shoal import scenario as sc
+from shoal import scenario_io
 from shoal.launch.experiments import scaling
 from shoal.launch.inputs import scenarios
 
@@ -87,13 +88,20 @@ def build_grid(args) -> tuple[sc.Scenario, list[Point]]:
             except plugins.LoadError as e:
                 raise ValueError(f"{flag} {name!r}: {e.problem}") from None
     seeds = parse_seeds(args.seeds)
+    generated = _is_generated(args)
     points = []
     for n in counts:
         sized = scaling.scaled(base, n) if args.count is not None else base
         for seed in seeds:
+            try:
+                seeded = _seeded(args, sized, n, seed) if generated else sized
+            except sc.ScenarioError as e:  # this seed's layout cannot hold the swarm
+                points.extend(Point(f"n{n}-{_slug(c)}-{_slug(a)}-s{seed}", n, seed, c, a,
+                                    error=str(e)) for c in controllers for a in assigns)
+                continue
             for c in controllers:
                 for a in assigns:
-                    d = sc.to_dict(sized)
+                    d = sc.to_dict(seeded)
                     d["seed"] = seed
                     d["strategy"] = {**d["strategy"], "controller": c, "assignment": a}
                     point = sc.from_dict(d)
@@ -102,6 +110,21 @@ def build_grid(args) -> tuple[sc.Scenario, list[Point]]:
                     points.append(Point(f"n{n}-{_slug(c)}-{_slug(a)}-s{seed}", n, seed, c, a,
                                         scenario=point))
     return base, points
+
+
+def _is_generated(args) -> bool:
+    """Whether the scenario (overrides applied) has a ``[generate]`` section."""
+    data, _ = scenario_io.raw_table(args.scenario)
+    return "generate" in sc.apply_overrides(data, list(args.set))
+
+
+def _seeded(args, sized: sc.Scenario, n: int, seed: int) -> sc.Scenario:
+    """A generated scenario re-expanded with the run seed ``seed``, so a generator whose
+    seed defaults to the scenario's draws a new layout per seed (an explicit
+    ``generate.*.seed`` keeps its layout); ``--count`` rescales the expanded scenario as
+    for any other.  Raises ScenarioError (this seed leaves no room for the swarm)."""
+    s, _ = scenarios.load(args.scenario, args.set, seed=seed)
+    return scaling.scaled(s, n) if args.count is not None else s
 
 
 def complete_summary(path: Path) -> dict | None:

@@ -171,3 +171,30 @@ def test_random_obstacles_differ_per_seed_and_stay_in_the_spawn_region():
     for o in a.obstacles:
         assert x0 <= o.circle.center[0] <= x1 and y0 <= o.circle.center[1] <= y1
         assert 0.3 <= o.circle.radius <= 0.4
+
+
+def _grid_of(scenario, seeds, *sets, count=None):
+    import argparse
+    args = argparse.Namespace(scenario=scenario, set=list(sets), count=count, seeds=seeds,
+                              controller=None, assign=None, obstacles=None)
+    return [p.scenario for p in grid.build_grid(args)[1]]
+
+
+def test_seeds_of_a_generated_scenario_draw_a_new_layout_each():
+    a, b = _grid_of("centroid-10", "1,2")
+    for s, seed in ((a, 1), (b, 2)):  # each point is the generator expanded with its seed
+        assert s.seed == seed and s == scenarios.load("centroid-10", seed=seed)[0]
+        assert "generate" not in sc.to_dict(s)  # the input stays a plain scenario
+    assert a.swarm.positions != b.swarm.positions
+    fixed = _grid_of("centroid-10", "1,2", "generate.spawn.seed=5")  # an explicit seed holds
+    assert fixed[0].swarm.positions == fixed[1].swarm.positions
+    c, d = _grid_of("centroid-10", "1,2", count="12")  # --count rescales each seed's layout
+    assert c.swarm.count == d.swarm.count == 12 and c.swarm.spawn != d.swarm.spawn
+    r1, r2 = _grid_of("reef-dense-21", "1,2")  # a reef: new rocks per seed too
+    assert r1.obstacles != r2.obstacles and r1.swarm.positions != r2.swarm.positions
+
+
+def test_seeds_of_a_plain_scenario_keep_its_layout():
+    a, b = _grid_of("paper-blender-6", "1,2")
+    assert (a.seed, b.seed) == (1, 2) and a.swarm.positions == b.swarm.positions
+    assert a.obstacles == b.obstacles
