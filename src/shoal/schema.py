@@ -131,6 +131,11 @@ class Strategy(_S):
     #: (counted from the own plan) then let swarm-21 settle on neighbours not yet moved
     #: (36-76 % distance errors, docs/performance.md "#16")
     commit: Literal["agreed", "complete"] = "agreed"
+    #: a transit stopped on a leg of its route around known rocks (shoal.vehicle.routes):
+    #: "replan" = go round what it saw towards the waypoint and plan the route again from
+    #: there; "once" = hand over to the detour towards the slot, the route dropped (the
+    #: rule of #14, which on a grid of rocks led straight into the rocks the route avoided)
+    routes: Literal["replan", "once"] = "replan"
 
 
 class Run(_S):

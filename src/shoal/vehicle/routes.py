@@ -41,7 +41,8 @@ import numpy as np
 from shoal import policy
 from shoal.graphs import components, pairs_within
 
-from .primitives import Move, MoveResult, heading_of
+from .detour import escape
+from .primitives import Move, MoveResult, Wait, heading_of
 
 #: routes at most this many times the straight leg are searched (longer: straight leg)
 DETOUR_FACTOR = 2.5
@@ -171,22 +172,60 @@ def route_clearance(ctx) -> float:
     return ctx.half_width + ROUTE_MARGIN_M
 
 
+#: a transit stopped on its route goes round and re-plans at most this many times
+#: (``strategy.routes = "replan"``), then hands over to the detour as with "once"
+REPLAN_MAX = 3
+#: s: a route stopped by a member on its leg waits this long (x 1 .. 1.75 by id), as a
+#: straight leg does (motion.GIVE_WAY_S; motion imports this module)
+YIELD_S = 3.0
+
+
 def along(ctx):
     """Transit over the route's waypoints before the slot (a generator procedure, as
     :func:`.motion.transit`): ``(waypoints reached, None)``, or ``(k, MoveResult)`` of
-    the move that was stopped."""
-    if not policy.of(ctx.sc).around_rocks or not ctx.plan.reef:
+    the move that was stopped.  With ``strategy.routes = "replan"`` a stopped move is
+    followed by :func:`replan` (round what was seen, the route planned again from there)
+    up to :data:`REPLAN_MAX` times; ``k`` > 0 whenever the vehicle left its planned start."""
+    pol = policy.of(ctx.sc)
+    if not pol.around_rocks or not ctx.plan.reef:
         return 0, None
     start = np.asarray(ctx.plan.positions[ctx.me], dtype=float)
     way = route(start, ctx.slot, ctx.plan.reef, route_clearance(ctx))
     if len(way) > 1:
         ctx.log.append(f"route around known rocks: {len(way) - 1} waypoints")
-    for k, w in enumerate(way[:-1]):
-        vec = np.asarray(w) - ctx.position()
+    reached, k, replans = 0, 0, 0
+    while k < len(way) - 1:
+        vec = np.asarray(way[k]) - ctx.position()
         d = float(np.hypot(*vec))
-        if d < 1e-6:
+        stops = ctx.member_stops
+        res = (yield Move(d, heading_of(vec), ctx.watch(heading_of(vec), d))) \
+            if d >= 1e-6 else None
+        if res is None or (isinstance(res, MoveResult) and res.state == "done"
+                           and not res.hampered):
+            k, reached = k + 1, reached + 1
             continue
-        res = yield Move(d, heading_of(vec), ctx.watch(heading_of(vec), d))
-        if not (isinstance(res, MoveResult) and res.state == "done" and not res.hampered):
-            return k, res
-    return len(way) - 1, None
+        if not pol.replan_routes or replans >= REPLAN_MAX:
+            return reached, res
+        replans += 1
+        way = yield from replan(ctx, np.asarray(way[k]), replans, ctx.member_stops > stops)
+        if way is None:
+            return reached, res
+        k, reached = 0, reached + 1
+    return reached, None
+
+
+def replan(ctx, waypoint: np.ndarray, n: int, member: bool):
+    """After a move of the route was stopped: give way to a member's hull (``member``: a
+    member on its own leg, :func:`.motion.moving_members`; wait), or go
+    round what the camera saw towards ``waypoint`` (:func:`.detour.escape`), then plan the
+    route again from the dead-reckoned position (a generator procedure); the new
+    waypoints, or None when the escape failed (the caller hands over to the detour)."""
+    if member:
+        yield Wait(YIELD_S * (1.0 + 0.25 * (ctx.me % 4)))
+    else:
+        ok = yield from escape(ctx, ctx.last_obstacles, waypoint - ctx.position(), count=False)
+        if not ok:
+            return None
+    way = route(ctx.position(), ctx.slot, ctx.plan.reef, route_clearance(ctx))
+    ctx.log.append(f"route re-planned ({n}): {len(way) - 1} waypoints")
+    return way
