@@ -7,9 +7,8 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from shoal import exitcodes, plugins
+from shoal import exitcodes, plugins, scenario_io
 from shoal import scenario as sc
-from shoal import scenario_io
 from shoal.launch.experiments import scaling
 from shoal.launch.inputs import scenarios
 
