@@ -117,6 +117,8 @@ class Policies:
     settle_heard: bool  # settle_wait = "heard" | "done": the near members' plans as heard
     settle_done: bool  # settle_wait = "done": loops among the members past their legs
     closed_transit: bool  # transit = "closed": settled members seen on the leg correct it
+    #: routes = "replan": a transit stopped on its route goes round and re-plans the route
+    replan_routes: bool
 
 
 _cache: dict = {}
@@ -136,7 +138,8 @@ def of(sc) -> Policies:
             formation_stop=st.consensus_stop == "formation",
             slot_pace=st.share_pace == "slot", commit_complete=st.commit == "complete",
             settle_heard=st.settle_wait != "own", settle_done=st.settle_wait == "done",
-            closed_transit=st.transit == "closed")
+            closed_transit=st.transit == "closed",
+            replan_routes=st.routes == "replan")
         if len(_cache) > 64:
             _cache.clear()
     return hit

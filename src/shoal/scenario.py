@@ -112,7 +112,7 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "outliers": "reject", "scan_motion": "sweep", "rocks": "share",
                      "consensus_stop": "formation", "share_pace": "slot",
                      "commit": "complete", "settle_wait": "heard",
-                     "transit": "dead-reckoned"},
+                     "transit": "dead-reckoned", "routes": "replan"},
         "noise": {"move": "relative"},
     },
     "paper": {
@@ -121,7 +121,7 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "outliers": "keep", "scan_motion": "stop", "rocks": "none",
                      "consensus_stop": "formation", "share_pace": "duty",
                      "commit": "agreed", "settle_wait": "own",
-                     "transit": "dead-reckoned"},
+                     "transit": "dead-reckoned", "routes": "once"},
         "noise": {"move": "paper"},
     },
 }

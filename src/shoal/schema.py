@@ -142,6 +142,11 @@ class Strategy(_S):
     #: members heard past their legs and seen on the way correct the end of the leg by one
     #: short move (shoal.vehicle.closedloop, docs/performance.md "#16")
     transit: Literal["dead-reckoned", "closed"] = "dead-reckoned"
+    #: a transit stopped on a leg of its route around known rocks (shoal.vehicle.routes):
+    #: "replan" = go round what it saw towards the waypoint and plan the route again from
+    #: there; "once" = hand over to the detour towards the slot, the route dropped (the
+    #: rule of #14, which on a grid of rocks led straight into the rocks the route avoided)
+    routes: Literal["replan", "once"] = "replan"
 
 
 class Run(_S):
