@@ -114,6 +114,8 @@ class Policies:
     formation_stop: bool  # consensus_stop = "formation": a stopped baseline vehicle holds
     slot_pace: bool  # share_pace = "slot": under TDMA a heartbeat may go in every own slot
     commit_complete: bool  # commit = "complete": plan once every table is held
+    crossing_priority: bool  # crossing = "priority": the plan's schedule (rightofway.py)
+    replan_blocked: bool  # blocked_slot = "replan": report a blocked slot, new epoch
 
 
 _cache: dict = {}
@@ -131,7 +133,9 @@ def of(sc) -> Policies:
             reject_outliers=st.outliers == "reject", share_rocks=st.rocks != "none",
             around_rocks=st.rocks == "share",
             formation_stop=st.consensus_stop == "formation",
-            slot_pace=st.share_pace == "slot", commit_complete=st.commit == "complete")
+            slot_pace=st.share_pace == "slot", commit_complete=st.commit == "complete",
+            crossing_priority=st.crossing == "priority",
+            replan_blocked=st.blocked_slot == "replan")
         if len(_cache) > 64:
             _cache.clear()
     return hit

@@ -111,7 +111,7 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "step": "estimate", "stop_rule": "mean", "settle": "adwcc",
                      "outliers": "reject", "scan_motion": "sweep", "rocks": "share",
                      "consensus_stop": "formation", "share_pace": "slot",
-                     "commit": "agreed"},
+                     "commit": "agreed", "crossing": "priority", "blocked_slot": "replan"},
         "noise": {"move": "relative"},
     },
     "paper": {
@@ -119,7 +119,7 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "step": "adwcc", "stop_rule": "paper", "settle": "none",
                      "outliers": "keep", "scan_motion": "stop", "rocks": "none",
                      "consensus_stop": "formation", "share_pace": "duty",
-                     "commit": "agreed"},
+                     "commit": "agreed", "crossing": "give_way", "blocked_slot": "stay"},
         "noise": {"move": "paper"},
     },
 }

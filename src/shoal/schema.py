@@ -131,6 +131,14 @@ class Strategy(_S):
     #: (counted from the own plan) then let swarm-21 settle on neighbours not yet moved
     #: (36-76 % distance errors, docs/performance.md "#16")
     commit: Literal["agreed", "complete"] = "agreed"
+    #: legs that meet (issue #14, shoal.vehicle.rightofway): "priority" = a schedule from the
+    #: plan (an order, start delays, side steps) that provably ends, the reactive give-way
+    #: under it; "give_way" = the reactive give-way alone (before #14; the paper has neither)
+    crossing: Literal["give_way", "priority"] = "priority"
+    #: a loop that ends "slot blocked" (shoal.vehicle.blocked): "replan" = it reports the
+    #: slot (a rock point in its next table) and asks for a new epoch, once; "stay": it
+    #: stays by the rock (before #14, the paper)
+    blocked_slot: Literal["stay", "replan"] = "replan"
 
 
 class Run(_S):

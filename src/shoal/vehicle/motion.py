@@ -110,7 +110,7 @@ from shoal.graphs import components, pairs_within
 from shoal.policy import MEAN_LAST  # noqa: F401  (x eps_tr: the latest estimate of a mean stop)
 from shoal.scenario import Scenario, eps_tr
 
-from . import routes
+from . import rightofway, routes
 from .planning import Algorithms, EpochPlan
 from .primitives import Move, MoveResult, Request, Wait, corridor_blocked, heading_of
 from .scan import ScanResult, frame_points, hull_outline, scan, sector_headings
@@ -241,12 +241,13 @@ def transit(ctx: MotionContext) -> Proc:
     d, eta = ctx.plan.legs[ctx.me]
     if d <= 1e-6:
         return "arrived"
+    moved = yield from rightofway.before_leg(ctx)  # the plan's order, waits, side steps
     reached, res = yield from routes.along(ctx)  # waypoints around known rocks (routes.py)
     if res is not None:
         ctx.hampered = True
         ctx.log.append(f"hampered on the route after {getattr(res, 'travelled_m', 0.0):.2f} m")
         return "hampered"
-    if reached:  # the last leg of the route, from the dead-reckoned position
+    if reached or moved:  # the last leg (of the route), from the dead-reckoned position
         goal = ctx.slot - ctx.position()
         d, eta = float(np.hypot(*goal)), heading_of(goal)
     for attempt in range(GIVE_WAY_TRIES + 1):
