@@ -120,6 +120,16 @@ class Epochs:
         elif self._rate_ok("join"):
             self.send_join(ac.JOIN_CONFLICT)
 
+    def ask_replan(self) -> None:
+        """A member's slot is blocked (:mod:`.blocked`): a new epoch, as for a conflict (the
+        coordinator opens it; the others ask with a conflict join of this epoch)."""
+        self.p.counters["replans_asked"] += 1
+        if self.coordinating():
+            self.joiners.add(self.p.vid)
+            self.p.soon("open", (OPEN_DELAY, OPEN_DELAY))
+        else:
+            self.send_join(ac.JOIN_CONFLICT)
+
     def check_lost(self) -> None:
         p = self.p
         if p.phase == "rejoin":

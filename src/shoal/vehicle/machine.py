@@ -36,6 +36,7 @@ from shoal.scenario import Scenario
 
 from . import acoustic as ac
 from . import pace, rocks
+from .blocked import BlockedSlot
 from .coordination import Epochs
 from .events import Event, Publish, RxBatch, RxEvent, SenseEvent, Start, TimerEvent, Transmit
 from .heartbeats import Heartbeats
@@ -78,7 +79,10 @@ class Vehicle:
         self.tables = TableSharing(p, sc, lambda: self.members.live(p.roster, p.now))
         self.epochs = Epochs(p, sc, self.beats.members, self.ids, self._begin_epoch,
                              self._exclude)
+        self.blocked = BlockedSlot(p, sc, self.epochs.ask_replan,
+                                   lambda: p.set_phase("arrived"))
         self._timer_handlers = {**self.nav.timers(), **self.beats.timers(),
+                                **self.blocked.timers(),
                                 **self.tables.timers(), **self.epochs.timers(),
                                 "status": self._on_status}
 
@@ -229,6 +233,7 @@ class Vehicle:
         p.counters["frames_ok"] += res.frames_ok
         p.counters["headings_missed"] += res.headings_missed
         rock = rocks.entries(res.obstacles) if policy.of(self.sc).share_rocks else []
+        rock = self.blocked.entries(rock)  # a slot this vehicle reported blocked, once
         own = self.tables.set_own(res.entries() + rock)
         p.set_phase("share")
         self.beats.sharing_started()
@@ -301,6 +306,9 @@ class Vehicle:
             return
         if outcome == "gave_up":
             self.note = f"gave up after {self.ctx.loops} loops"
+        elif self.blocked.report(self.ctx):  # a new epoch asked: not arrived meanwhile
+            self.note = "slot blocked: reported, re-plan asked"
+            return
         self.p.set_phase("arrived")
 
     # ------------------------------------------------------------------ inputs
