@@ -95,11 +95,11 @@ def transit_all_s(ctx: MotionContext) -> float:
     of full speed plus a half turn and a margin."""
     v, me = ctx.sc.vehicle, np.asarray(ctx.plan.slot[ctx.me], dtype=float)
     reach = SECTOR_RANGE * ctx.sc.camera.range_m
-    near = [j for j in ctx.plan.legs
+    late = rightofway.extra_s(ctx)  # waits and side steps of the plan's schedule
+    legs = [d / (SETTLE_SPEED * v.max_speed) + late.get(j, 0.0)
+            for j, (d, _) in ctx.plan.legs.items()
             if float(np.hypot(*(np.asarray(ctx.plan.slot[j], dtype=float) - me))) <= reach]
-    legs = [ctx.plan.legs[j][0] for j in near]
-    return max(legs, default=0.0) / (SETTLE_SPEED * v.max_speed) + 180.0 / v.yaw_rate_deg_s \
-        + SETTLE_MARGIN_S + rightofway.settle_extra_s(ctx, near)
+    return max(legs, default=0.0) + 180.0 / v.yaw_rate_deg_s + SETTLE_MARGIN_S
 
 
 def settle_wait(ctx: MotionContext, t0: float) -> Generator[Request, object, None]:

@@ -251,13 +251,12 @@ def before_leg(ctx):
     return moved
 
 
-def settle_extra_s(ctx, members: Sequence[int]) -> float:
-    """How much later than its plain leg the latest of ``members`` ends (its wait and side
-    step), for the settle wait; 0 without the switch."""
+def extra_s(ctx) -> dict[int, float]:
+    """How much later than its plain leg each member ends (its wait and side step), for
+    the settle wait; empty without the switch."""
     if not policy.of(ctx.sc).crossing_priority or len(ctx.plan.slot) < 2:
-        return 0.0
+        return {}
     sch = schedule(ctx.plan, ctx.sc, routes.route_clearance(ctx))
     v = ctx.sc.vehicle.max_speed
-    return max((sch[j].wait_s + (2 * math.dist(sch[j].via, ctx.plan.positions[j]) / v
-                                 if sch[j].via is not None else 0.0)
-                for j in members if j in sch), default=0.0)
+    return {j: t.wait_s + (2 * math.dist(t.via, ctx.plan.positions[j]) / v
+                           if t.via is not None else 0.0) for j, t in sch.items()}
