@@ -4,7 +4,8 @@
     python bench/digests.py --save bench/digests.json
     python bench/digests.py --check bench/digests.json   # exit 1 naming what changed
     python bench/digests.py --set strategy.profile=paper --check bench/digests-paper.json \
-        --without-key scenario.strategy.share_pace --without-key scenario.strategy.commit
+        --without-key scenario.strategy.share_pace --without-key scenario.strategy.commit \
+        --without-key scenario.strategy.crossing --without-key scenario.strategy.blocked_slot
 
 Each run is ``shoal run NAME --inproc --seed S`` in its own process; the digest
 is the SHA-256 of its ``summary.json`` without the wall-clock keys

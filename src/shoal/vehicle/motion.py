@@ -18,7 +18,9 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   (:func:`.scan.frame_points`) for every move's watch, the detour and the escape.  A
   transit stopped by the hull of a lower-id member not parked at its slot
   (:func:`moving_members`) gives way first (``GIVE_WAY_S``, ``GIVE_WAY_TRIES``) and then
-  loops after the settle wait.  In a loop, a hull whose vehicle holds no slot in the plan
+  loops after the settle wait.  Before that, with ``strategy.crossing = "priority"``, the
+  leg waits (or steps aside and waits) as the plan's schedule says
+  (:func:`.rightofway.before_leg`: an order of the legs that meet, bounded waits).  In a loop, a hull whose vehicle holds no slot in the plan
   (a dead one) is an obstacle of eq. 6 (:func:`with_hulls`), never a neighbour.
 * **ADWCC / consensus loop.**  scan -> vectors to perceived neighbours whose ord is in the
   plan -> ``update`` -> stop, or ``Go(|step|, angle(step))``.  Each vehicle loops on its own
