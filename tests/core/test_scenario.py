@@ -81,7 +81,8 @@ def test_bad_toml_is_a_scenario_error():
 
 # ------------------------------------------------------------------ profiles (#15)
 SWITCHES = ("beta", "hampered", "loop_scan", "step", "stop_rule", "settle", "outliers",
-            "scan_motion", "rocks", "consensus_stop", "share_pace", "commit")
+            "scan_motion", "rocks", "consensus_stop", "share_pace", "commit", "crossing",
+            "blocked_slot")
 
 
 def test_the_shoal_profile_is_the_schema_defaults():

@@ -145,10 +145,12 @@ def test_corridor_and_obstacle_clusters():
 
 def test_slot_on_a_rock_is_approached_and_reported_blocked():
     """TOLC put the slot inside a rock: the vehicle gets as close as its standoff allows,
-    stops there as 'slot blocked' instead of escaping forever, and never enters the rock."""
+    stops there as 'slot blocked' instead of escaping forever, and never enters the rock.
+    (The loop's rule alone: blocked_slot "stay"; the re-plan that follows with "replan" is
+    tests/vehicle/test_rightofway.py's - here the statues would never answer.)"""
     sx, sy = 3.5, -6.06
     rock = (sx, sy, 0.4)
-    sc, h, plan = setup((sx + 3.0, sy - 3.0), circles=[rock])
+    sc, h, plan = setup((sx + 3.0, sy - 3.0), circles=[rock], blocked_slot="stay")
     h.adopt(ME, plan)
     h.run(1500, stop=lambda h: h.vehicles[ME].phase == "arrived")
     v = h.vehicles[ME]

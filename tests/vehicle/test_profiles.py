@@ -32,8 +32,10 @@ def test_the_formation_stop_leaves_nobody_behind(tmp_path, seed):
     """Seeds 9 and 12 are Table 1's worst early stops (157 % at seed 12, the root left
     4 m short at seed 9): with the formation-wide stop every pair is within the paper's
     consensus bounds, and t_cvg is the last vehicle's (last) arrival."""
-    # the seeds were found on the per-link channel, planning after the digest agreement
-    found = ("channel.collisions=none", "strategy.commit=agreed")
+    # the seeds were found on the per-link channel, planning after the digest agreement,
+    # before a blocked slot was re-planned (#14: with "replan" the early stop's root, left
+    # short by a slot it took for blocked, asks for a new epoch and the early run is fine)
+    found = ("channel.collisions=none", "strategy.commit=agreed", "strategy.blocked_slot=stay")
     _, early, _ = run(tmp_path, "early", seed, "strategy.controller=consensus",
                       "strategy.consensus_stop=early", *found)
     code, fair, _ = run(tmp_path, "fair", seed, "strategy.controller=consensus", *found)

@@ -144,7 +144,9 @@ def test_a_fig7_run_whose_slot_lay_on_a_rock_now_plans_clear_of_it(seed, tmp_pat
     m = s["metrics"]
     assert s["converged"] and gap(s) > 1.0, gap(s)
     assert m["max_rel_distance_error"] < 0.25 and m["max_rel_angle_error"] < 0.40, m
+    # (and no blocked-slot report, which would move the pattern off the rock too)
     paper = fig7.summary(seed, tmp_path / "none", ["strategy.rocks=none",
+                                                   "strategy.blocked_slot=stay",
                                                    "channel.collisions=none"])
     assert gap(paper) < 0.5, gap(paper)
 
