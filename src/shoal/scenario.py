@@ -111,7 +111,7 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "step": "estimate", "stop_rule": "mean", "settle": "adwcc",
                      "outliers": "reject", "scan_motion": "sweep", "rocks": "share",
                      "consensus_stop": "formation", "share_pace": "slot",
-                     "commit": "agreed", "crossing": "priority", "blocked_slot": "replan"},
+                     "commit": "agreed", "crossing": "priority", "blocked_slot": "stay"},
         "noise": {"move": "relative"},
     },
     "paper": {

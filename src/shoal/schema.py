@@ -137,8 +137,9 @@ class Strategy(_S):
     crossing: Literal["give_way", "priority"] = "priority"
     #: a loop that ends "slot blocked" (shoal.vehicle.blocked): "replan" = it reports the
     #: slot (a rock point in its next table) and asks for a new epoch, once; "stay": it
-    #: stays by the rock (before #14, the paper)
-    blocked_slot: Literal["stay", "replan"] = "replan"
+    #: stays by the rock (before #14, the paper; the default: a re-plan costs a whole epoch,
+    #: measured slower on the cluttered families, docs/clutter.md)
+    blocked_slot: Literal["stay", "replan"] = "stay"
 
 
 class Run(_S):
