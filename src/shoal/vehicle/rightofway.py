@@ -18,7 +18,7 @@ to wait at.  Prioritised planning in space-time (Erdmann and Lozano-Perez's sche
    + ``SEP_MARGIN_M`` + the dead-reckoning error ``noise.move_frac`` x the mean distance the
    two have gone.
 3. **Schedule.**  In that order, each member takes the first of: go now; go after a delay
-   (``DELAY_STEP_S`` steps up to ``MAX_DELAY_S``); step aside (``SIDESTEP`` x sep off its
+   (:data:`DELAYS`, up to ``MAX_DELAY_S``); step aside (``SIDESTEP`` x sep off its
    leg, either side) at once and go from there after a delay - the first that meets no
    member placed before it.  None: go now (today's rule; the reactive give-way of
    :mod:`.motion` is the safety net, and the member is counted ``unresolved``).
@@ -50,8 +50,10 @@ SLOW = 0.8  # x max_speed: the slowest pace assumed on a leg
 SKEW_S = 2.0  # s: members start their legs this far apart (commit times differ)
 STEP_S = 0.25  # s: time samples of the occupancy test
 SAMPLE_M = 0.2  # m: arc-length samples of a leg
-DELAY_STEP_S = 1.0
 MAX_DELAY_S = 90.0
+#: the start delays tried (s): every second up to 10 s, then 20 % apart up to MAX_DELAY_S
+DELAYS = tuple([float(k) for k in range(11)] + [float(round(10 * 1.2 ** k)) for k in range(1, 13)
+                                                if round(10 * 1.2 ** k) <= MAX_DELAY_S])
 SIDESTEP = (1.5, 2.5, 3.5)  # x sep: how far off its leg a member steps aside
 
 
@@ -133,9 +135,6 @@ class _Sched:
         hits = sat[a1, b1] - sat[a0, b1] - sat[a1, b0] + sat[a0, b0]
         return bool(np.any(hits > 0))
 
-    def clear(self, cand: _Leg, placed: list[_Leg]) -> bool:
-        return not any(self.meet(cand, p, self.close(cand, p)) for p in placed)
-
 
 def order(plan, ways: Mapping[int, list], sep: float) -> list[int]:
     """Kahn's order of 'must go first' (module doc, 1.); ties and cycles by the lower ord."""
@@ -159,10 +158,9 @@ def order(plan, ways: Mapping[int, list], sep: float) -> list[int]:
 
 
 def _options(s: _Sched, way: list):
-    """Candidate legs of one member in the order they are tried (module doc, 3.)."""
-    n = int(MAX_DELAY_S / DELAY_STEP_S)
-    for k in range(n + 1):
-        yield None, s.leg(way, 0.0, k * DELAY_STEP_S)
+    """Candidate (side-step point, path, hold, wait) of one member in the order they are
+    tried (module doc, 3.); one path for many waits, so its geometry is computed once."""
+    yield None, way, 0.0, DELAYS
     a, b = np.asarray(way[0], dtype=float), np.asarray(way[1], dtype=float)
     u = (b - a) / max(float(np.hypot(*(b - a))), 1e-9)
     for f in SIDESTEP:
@@ -170,9 +168,20 @@ def _options(s: _Sched, way: list):
             q = a + side * f * s.sep * np.array([-u[1], u[0]])
             hold = float(np.hypot(*(q - a)))
             first = hold / (SLOW * s.v) + s.turn + 2 * SKEW_S
-            for k in range(n + 1):
-                w = first + k * DELAY_STEP_S
-                yield (float(q[0]), float(q[1])), s.leg([a, q, *way[1:]], hold, w)
+            yield (float(q[0]), float(q[1])), [a, q, *way[1:]], hold, \
+                tuple(first + w for w in DELAYS)
+
+
+def _first_clear(s: _Sched, way: list, near: list[_Leg]):
+    """(side-step point, leg) of the first option that meets no leg of ``near``, or None."""
+    for via, path, hold, waits in _options(s, way):
+        base = s.leg(path, hold, 0.0)
+        sats = [s.close(base, p) for p in near]  # the geometry: the same for every wait
+        for w in waits:
+            cand = _Leg(base.pts, base.s, hold, w, base.corners)
+            if not any(s.meet(cand, p, sat) for p, sat in zip(near, sats, strict=True)):
+                return via, cand
+    return None
 
 
 def schedule(plan, sc, clearance: float) -> dict[int, Turn]:
@@ -208,8 +217,7 @@ def _schedule(plan, sc, clearance: float) -> dict[int, Turn]:
     out: dict[int, Turn] = {}
     for rank, v in enumerate(order(plan, ways, s.sep)):
         near = [p for p in placed if _reach(s, ways[v], p)]
-        pick = next(((via, c) for via, c in _options(s, ways[v]) if s.clear(c, near)), None) \
-            if near else (None, s.leg(ways[v]))
+        pick = _first_clear(s, ways[v], near) if near else (None, s.leg(ways[v]))
         if pick is None:
             out[v] = Turn(rank, unresolved=True)
             placed.append(s.leg(ways[v]))
