@@ -51,9 +51,10 @@ SKEW_S = 2.0  # s: members start their legs this far apart (commit times differ)
 STEP_S = 0.25  # s: time samples of the occupancy test
 SAMPLE_M = 0.2  # m: arc-length samples of a leg
 MAX_DELAY_S = 90.0
-#: the start delays tried (s): every second up to 10 s, then 20 % apart up to MAX_DELAY_S
-DELAYS = tuple([float(k) for k in range(11)] + [float(round(10 * 1.2 ** k)) for k in range(1, 13)
-                                                if round(10 * 1.2 ** k) <= MAX_DELAY_S])
+#: the start delays tried (s): every second up to MAX_DELAY_S.  (Tried: every second to
+#: 10 s, then 20 % apart - 4 x less CPU, but longer waits and 4 hull contacts above 0.3 m/s
+#: on the reduced clutter grid where this grid had none.)
+DELAYS = tuple(float(k) for k in range(int(MAX_DELAY_S) + 1))
 SIDESTEP = (1.5, 2.5, 3.5)  # x sep: how far off its leg a member steps aside
 
 
