@@ -61,7 +61,9 @@ KINDS = {
     "reorder": "reorder:0.5:30@15",
     "swizzle": "swizzle:30@15",
     "blackout": "blackout:2:15@5",
-    "misread": "misread:2:0.5:20@5",
+    # 40 s: with strategy.crossing = "priority" vehicle 2 of seed 1 waits for its turn
+    # through 5-25 s and sees nobody, so a 20 s window misread nothing (tested nothing)
+    "misread": "misread:2:0.5:40@5",
     "compass-bias": "compass-bias:2:20@5",
 }
 
