@@ -116,6 +116,8 @@ class Policies:
     commit_complete: bool  # commit = "complete": plan once every table is held
     crossing_priority: bool  # crossing = "priority": the plan's schedule (rightofway.py)
     replan_blocked: bool  # blocked_slot = "replan": report a blocked slot, new epoch
+    #: routes = "replan": a transit stopped on its route goes round and re-plans the route
+    replan_routes: bool
 
 
 _cache: dict = {}
@@ -135,7 +137,8 @@ def of(sc) -> Policies:
             formation_stop=st.consensus_stop == "formation",
             slot_pace=st.share_pace == "slot", commit_complete=st.commit == "complete",
             crossing_priority=st.crossing == "priority",
-            replan_blocked=st.blocked_slot == "replan")
+            replan_blocked=st.blocked_slot == "replan",
+            replan_routes=st.routes == "replan")
         if len(_cache) > 64:
             _cache.clear()
     return hit

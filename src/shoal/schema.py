@@ -140,6 +140,11 @@ class Strategy(_S):
     #: stays by the rock (before #14, the paper; the default: a re-plan costs a whole epoch,
     #: measured slower on the cluttered families, docs/clutter.md)
     blocked_slot: Literal["stay", "replan"] = "stay"
+    #: a transit stopped on a leg of its route around known rocks (shoal.vehicle.routes):
+    #: "replan" = go round what it saw towards the waypoint and plan the route again from
+    #: there; "once" = hand over to the detour towards the slot, the route dropped (the
+    #: rule of #14, which on a grid of rocks led straight into the rocks the route avoided)
+    routes: Literal["replan", "once"] = "replan"
 
 
 class Run(_S):
