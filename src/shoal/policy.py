@@ -117,6 +117,8 @@ class Policies:
     settle_heard: bool  # settle_wait = "heard" | "done": the near members' plans as heard
     settle_done: bool  # settle_wait = "done": loops among the members past their legs
     closed_transit: bool  # transit = "closed": settled members seen on the leg correct it
+    crossing_priority: bool  # crossing = "priority": the plan's schedule (rightofway.py)
+    replan_blocked: bool  # blocked_slot = "replan": report a blocked slot, new epoch
     #: routes = "replan": a transit stopped on its route goes round and re-plans the route
     replan_routes: bool
 
@@ -139,6 +141,8 @@ def of(sc) -> Policies:
             slot_pace=st.share_pace == "slot", commit_complete=st.commit == "complete",
             settle_heard=st.settle_wait != "own", settle_done=st.settle_wait == "done",
             closed_transit=st.transit == "closed",
+            crossing_priority=st.crossing == "priority",
+            replan_blocked=st.blocked_slot == "replan",
             replan_routes=st.routes == "replan")
         if len(_cache) > 64:
             _cache.clear()

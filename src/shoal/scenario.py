@@ -112,7 +112,8 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "outliers": "reject", "scan_motion": "sweep", "rocks": "share",
                      "consensus_stop": "formation", "share_pace": "slot",
                      "commit": "complete", "settle_wait": "heard",
-                     "transit": "dead-reckoned", "routes": "replan"},
+                     "transit": "dead-reckoned", "crossing": "priority", "blocked_slot": "stay",
+                     "routes": "replan"},
         "noise": {"move": "relative"},
     },
     "paper": {
@@ -121,7 +122,8 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "outliers": "keep", "scan_motion": "stop", "rocks": "none",
                      "consensus_stop": "formation", "share_pace": "duty",
                      "commit": "agreed", "settle_wait": "own",
-                     "transit": "dead-reckoned", "routes": "once"},
+                     "transit": "dead-reckoned", "crossing": "give_way", "blocked_slot": "stay",
+                     "routes": "once"},
         "noise": {"move": "paper"},
     },
 }

@@ -142,6 +142,15 @@ class Strategy(_S):
     #: members heard past their legs and seen on the way correct the end of the leg by one
     #: short move (shoal.vehicle.closedloop, docs/performance.md "#16")
     transit: Literal["dead-reckoned", "closed"] = "dead-reckoned"
+    #: legs that meet (issue #14, shoal.vehicle.rightofway): "priority" = a schedule from the
+    #: plan (an order, start delays, side steps) that provably ends, the reactive give-way
+    #: under it; "give_way" = the reactive give-way alone (before #14; the paper has neither)
+    crossing: Literal["give_way", "priority"] = "priority"
+    #: a loop that ends "slot blocked" (shoal.vehicle.blocked): "replan" = it reports the
+    #: slot (a rock point in its next table) and asks for a new epoch, once; "stay": it
+    #: stays by the rock (before #14, the paper; the default: a re-plan costs a whole epoch,
+    #: measured slower on the cluttered families, docs/clutter.md)
+    blocked_slot: Literal["stay", "replan"] = "stay"
     #: a transit stopped on a leg of its route around known rocks (shoal.vehicle.routes):
     #: "replan" = go round what it saw towards the waypoint and plan the route again from
     #: there; "once" = hand over to the detour towards the slot, the route dropped (the

@@ -35,6 +35,7 @@ from collections.abc import Generator
 import numpy as np
 
 from . import acoustic as ac
+from . import rightofway
 from .motion import SECTOR_RANGE, SETTLE_MARGIN_S, SETTLE_SPEED
 from .primitives import Request, Wait
 
@@ -107,12 +108,15 @@ def near_legs(ctx) -> dict[int, float]:
     """``{member: s from its plan to the end of its leg}`` for the other members whose slots
     are within the settle loop's camera reach of mine (the same members and the same time
     as :func:`shoal.vehicle.controllers.transit_all_s`: the leg at ``SETTLE_SPEED`` of full
-    speed, a half turn, a margin)."""
+    speed, a half turn, a margin, plus the member's start delay and side step of the
+    right-of-way schedule, :func:`shoal.vehicle.rightofway.extra_s`)."""
     v, plan = ctx.sc.vehicle, ctx.plan
     me = np.asarray(plan.slot[ctx.me], dtype=float)
     reach = SECTOR_RANGE * ctx.sc.camera.range_m
     tail = 180.0 / v.yaw_rate_deg_s + SETTLE_MARGIN_S
-    return {j: d / (SETTLE_SPEED * v.max_speed) + tail for j, (d, _) in plan.legs.items()
+    late = rightofway.extra_s(ctx)
+    return {j: d / (SETTLE_SPEED * v.max_speed) + late.get(j, 0.0) + tail
+            for j, (d, _) in plan.legs.items()
             if j != ctx.me
             and float(np.hypot(*(np.asarray(plan.slot[j], dtype=float) - me))) <= reach}
 

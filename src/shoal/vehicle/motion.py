@@ -18,7 +18,9 @@ All are generator procedures (see :mod:`.primitives`) driven by the machine.
   (:func:`.scan.frame_points`) for every move's watch, the detour and the escape.  A
   transit stopped by the hull of a lower-id member not parked at its slot
   (:func:`moving_members`) gives way first (``GIVE_WAY_S``, ``GIVE_WAY_TRIES``) and then
-  loops after the settle wait.  In a loop, a hull whose vehicle holds no slot in the plan
+  loops after the settle wait.  Before that, with ``strategy.crossing = "priority"``, the
+  leg waits (or steps aside and waits) as the plan's schedule says
+  (:func:`.rightofway.before_leg`: an order of the legs that meet, bounded waits).  In a loop, a hull whose vehicle holds no slot in the plan
   (a dead one) is an obstacle of eq. 6 (:func:`with_hulls`), never a neighbour.
 * **ADWCC / consensus loop.**  scan -> vectors to perceived neighbours whose ord is in the
   plan -> ``update`` -> stop, or ``Go(|step|, angle(step))``.  Each vehicle loops on its own
@@ -110,7 +112,7 @@ from shoal.graphs import components, pairs_within
 from shoal.policy import MEAN_LAST  # noqa: F401  (x eps_tr: the latest estimate of a mean stop)
 from shoal.scenario import Scenario, eps_tr
 
-from . import routes
+from . import rightofway, routes
 from .planning import Algorithms, EpochPlan
 from .primitives import Move, MoveResult, Request, Wait, corridor_blocked, heading_of
 from .scan import ScanResult, frame_points, hull_outline, scan, sector_headings
@@ -249,12 +251,13 @@ def transit(ctx: MotionContext) -> Proc:
     d, eta = ctx.plan.legs[ctx.me]
     if d <= 1e-6:
         return "arrived"
+    moved = yield from rightofway.before_leg(ctx)  # the plan's order, waits, side steps
     reached, res = yield from routes.along(ctx)  # waypoints around known rocks (routes.py)
     if res is not None:
         ctx.hampered = True
         ctx.log.append(f"hampered on the route after {getattr(res, 'travelled_m', 0.0):.2f} m")
         return "hampered"
-    if reached:  # the last leg of the route, from the dead-reckoned position
+    if reached or moved:  # the last leg (of the route), from the dead-reckoned position
         goal = ctx.slot - ctx.position()
         d, eta = float(np.hypot(*goal)), heading_of(goal)
     for attempt in range(GIVE_WAY_TRIES + 1):
