@@ -11,13 +11,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from shoal.schema import Strategy
 from shoal.vehicle import acoustic as ac
+from shoal.vehicle import rightofway
 from shoal.vehicle.legclock import LegClock, heard_wait, near_legs, only_done
 from shoal.vehicle.primitives import Wait
 
 sys.path.insert(0, str(Path(__file__).parent))
 from harness import Harness  # noqa: E402
 from test_swarm import ALGO, assert_safe, make  # noqa: E402
+
+#: the legs of these cases are plain legs: no right-of-way schedule delays them
+PLAIN = Strategy(crossing="give_way")
 
 
 def beat(committed=True, phase="transit", age=None, n=4):
@@ -109,7 +114,7 @@ def test_the_wait_ends_with_the_last_near_leg_or_the_cap():
     plan = SimpleNamespace(slot={1: (0, 0), 2: (3, 0), 3: (200, 0)},
                            legs={1: (9.0, 0.0), 2: (9.0, 0.0), 3: (90.0, 0.0)})
     sc = SimpleNamespace(vehicle=SimpleNamespace(max_speed=1.0, yaw_rate_deg_s=30.0),
-                         camera=SimpleNamespace(range_m=10.0))
+                         camera=SimpleNamespace(range_m=10.0), strategy=PLAIN)
     ctx = SimpleNamespace(me=1, plan=plan, sc=sc, peers=clock)
     need = near_legs(ctx)
     assert set(need) == {2}  # not me, not the far member
@@ -167,7 +172,7 @@ def test_done_ends_the_wait_on_a_quorum_and_loops_count_only_members_past_their_
                            legs={j: (9.0, 0.0) for j in (1, 2, 3, 4)},
                            ord_of={1: 0, 2: 1, 3: 2, 4: 3})
     sc = SimpleNamespace(vehicle=SimpleNamespace(max_speed=1.0, yaw_rate_deg_s=30.0),
-                         camera=SimpleNamespace(range_m=10.0))
+                         camera=SimpleNamespace(range_m=10.0), strategy=PLAIN)
     ctx = SimpleNamespace(me=1, plan=plan, sc=sc, peers=clock)
     for j in (2, 3, 4):
         clock.heard_from(j)
@@ -182,3 +187,18 @@ def test_done_ends_the_wait_on_a_quorum_and_loops_count_only_members_past_their_
     assert _drive(heard_wait(ctx, 0.0, cap=50.0, quorum=None), 0.0, clock2, events) == 50.0
     seen = {1: (3.0, 0.0), 2: (0.0, 3.0), 3: (-3.0, 0.0)}
     assert only_done(ctx, seen) == {1: (3.0, 0.0), 2: (0.0, 3.0)}  # ords of 2 and 3
+
+
+def test_a_members_start_delay_of_the_right_of_way_schedule_lengthens_its_wait(monkeypatch):
+    """With crossing = "priority" a member that waits (or steps aside) before its leg ends
+    it that much later: the heard wait counts it, member by member (and nobody else's)."""
+    plan = SimpleNamespace(slot={1: (0, 0), 2: (3, 0), 3: (0, 3)},
+                           legs={1: (9.0, 0.0), 2: (9.0, 0.0), 3: (4.0, 0.0)})
+    sc = SimpleNamespace(vehicle=SimpleNamespace(max_speed=1.0, yaw_rate_deg_s=30.0),
+                         camera=SimpleNamespace(range_m=10.0), strategy=PLAIN)
+    ctx = SimpleNamespace(me=1, plan=plan, sc=sc, peers=LegClock())
+    plain = near_legs(ctx)
+    monkeypatch.setattr(rightofway, "extra_s", lambda ctx: {2: 7.0, 1: 50.0})
+    late = near_legs(ctx)
+    assert set(late) == set(plain) == {2, 3}
+    assert late[2] == pytest.approx(plain[2] + 7.0) and late[3] == plain[3]

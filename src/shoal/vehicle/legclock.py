@@ -88,20 +88,30 @@ class LegClock:
         if hb.phase == "arrived":
             self.settled.add(src)
 
-    def legs_end(self, legs: dict[int, float], t0: float) -> float:
+    def legs_end(self, legs: dict[int, float], t0: float,
+                 after: dict[int, tuple[int, ...]] | None = None) -> float:
         """When the legs ``{member: time it needs from its plan}`` should all be over:
         ``-inf`` for a member heard past its leg, its plan bound plus its time for one heard
         planning, ``inf`` for one heard (in range) but not planning yet, and for one never
         heard directly (out of acoustic range: its heartbeats do not reach me) the own plan
         ``t0`` plus its time - the ``"own"`` reading, right there because out of range the
-        commit gate is the agreement (:func:`shoal.vehicle.pace.may_commit`)."""
+        commit gate is the agreement (:func:`shoal.vehicle.pace.may_commit`).
+        ``after``: for each member, the members whose plans its right-of-way wait counts
+        from (:func:`shoal.vehicle.rightofway.start_base`): its leg starts no earlier than
+        the latest of theirs as heard (one not heard planning: ``t0``, as that wait counts it)."""
         end = -math.inf
         for j, need in legs.items():
             if j in self.done:
                 continue
-            start = self.planned.get(j, math.inf if j in self.direct else t0)
+            start = max([self.start(j, t0)] + [self.planned.get(k, t0)
+                                               for k in (after or {}).get(j, ())
+                                               if k not in self.done])
             end = max(end, start + need)
         return end
+
+    def start(self, j: int, t0: float) -> float:
+        """Member ``j``'s plan time as far as heard (:meth:`legs_end`)."""
+        return self.planned.get(j, math.inf if j in self.direct else t0)
 
 
 def near_legs(ctx) -> dict[int, float]:
@@ -131,7 +141,7 @@ def heard_wait(ctx, t0: float, cap: float, quorum: int | None = None
     need = min(quorum, len(legs)) if quorum is not None else None
     while True:
         now = yield Wait(0.0)
-        due = min(ctx.peers.legs_end(legs, t0), cap)
+        due = min(ctx.peers.legs_end(legs, t0, rightofway.afters(ctx)), cap)
         if due <= now + 1e-9 or (need and len(ctx.peers.done.intersection(legs)) >= need):
             return
         yield Wait(min(due - now, POLL_S))

@@ -55,18 +55,22 @@ MAX_DELAY_S = 90.0
 #: 10 s, then 20 % apart - 4 x less CPU, but longer waits and 4 hull contacts above 0.3 m/s
 #: on the reduced clutter grid where this grid had none.)
 DELAYS = tuple(float(k) for k in range(int(MAX_DELAY_S) + 1))
+BASE_POLL_S = 1.0  # s: how often a wait counted from a member's plan looks again
 SIDESTEP = (1.5, 2.5, 3.5)  # x sep: how far off its leg a member steps aside
 
 
 @dataclass(frozen=True)
 class Turn:
     """One member's share of the schedule: wait ``wait_s`` after the plan (at ``via``, a
-    side-step point, if any) before the leg; ``rank`` in the order (0 never waits)."""
+    side-step point, if any) before the leg; ``rank`` in the order (0 never waits);
+    ``after``: the members placed before it whose legs pass near its own (their start is
+    its time base, :func:`start_base`)."""
 
     rank: int
     wait_s: float = 0.0
     via: tuple[float, float] | None = None
     unresolved: bool = False
+    after: tuple[int, ...] = ()
 
 
 @dataclass
@@ -214,18 +218,20 @@ def _ways(plan, sc, clearance: float) -> dict[int, list]:
 def _schedule(plan, sc, clearance: float) -> dict[int, Turn]:
     ways = _ways(plan, sc, clearance)
     s = _Sched(sc, ways)
-    placed: list[_Leg] = []
+    placed: list[tuple[int, _Leg]] = []
     out: dict[int, Turn] = {}
     for rank, v in enumerate(order(plan, ways, s.sep)):
-        near = [p for p in placed if _reach(s, ways[v], p)]
-        pick = _first_clear(s, ways[v], near) if near else (None, s.leg(ways[v]))
+        near = [(j, p) for j, p in placed if _reach(s, ways[v], p)]
+        after = tuple(sorted(j for j, _ in near))
+        pick = _first_clear(s, ways[v], [p for _, p in near]) if near \
+            else (None, s.leg(ways[v]))
         if pick is None:
-            out[v] = Turn(rank, unresolved=True)
-            placed.append(s.leg(ways[v]))
+            out[v] = Turn(rank, unresolved=True, after=after)
+            placed.append((v, s.leg(ways[v])))
             continue
         via, c = pick
-        out[v] = Turn(rank, c.wait, via)
-        placed.append(c)
+        out[v] = Turn(rank, c.wait, via, after=after)
+        placed.append((v, c))
     return out
 
 
@@ -253,11 +259,47 @@ def before_leg(ctx):
         moved = True
         if not (isinstance(res, MoveResult) and res.state == "done"):
             ctx.log.append("right of way: the side step was stopped")
-    now = yield Wait(0.0)
-    if t0 + turn.wait_s > now:
-        ctx.log.append(f"right of way: rank {turn.rank}, wait {t0 + turn.wait_s - now:.1f} s")
-        yield Wait(t0 + turn.wait_s - now)
-    return moved
+    cap = t0 + turn.wait_s + ctx.sc.strategy.lost_after_s
+    logged = False
+    while True:
+        now = yield Wait(0.0)
+        due = min(start_base(ctx, turn, t0) + turn.wait_s, cap)
+        if due <= now + 1e-9:
+            return moved
+        if not logged:
+            ctx.log.append(f"right of way: rank {turn.rank}, wait {due - now:.1f} s")
+            logged = True
+        yield Wait(min(due - now, BASE_POLL_S))
+
+
+def start_base(ctx, turn: Turn, t0: float) -> float:
+    """The time a member's schedule counts from: its own plan ``t0``, or later when a
+    member placed before it with a leg near its own planned later, as heard (the peers'
+    clock, :class:`shoal.vehicle.legclock.LegClock`: its least upper bound of each plan
+    time; a member not heard planning counts as ``t0``, so no wait hangs on news that may
+    not come).  The schedule's model lets the members start within ``SKEW_S`` of each
+    other; with ``strategy.commit = "complete"`` the plans spread over the sharing tail,
+    and a delay counted from the own plan alone let a later-planning member ranked first
+    meet the waiting one (tests/vehicle/test_swarm.py's lost-peer case, seed 3).  Bounded:
+    :func:`before_leg` waits at most ``lost_after_s`` past the own bound."""
+    peers = getattr(ctx, "peers", None)
+    if peers is None or not turn.after:
+        return t0
+    base = t0
+    for j in turn.after:
+        if j in peers.done:
+            continue
+        base = max(base, peers.planned.get(j, t0))
+    return base
+
+
+def afters(ctx) -> dict[int, tuple[int, ...]]:
+    """Each member's :attr:`Turn.after` (whose plans its wait counts from); empty without
+    the switch."""
+    if not policy.of(ctx.sc).crossing_priority or len(ctx.plan.slot) < 2:
+        return {}
+    return {j: t.after for j, t in schedule(ctx.plan, ctx.sc,
+                                            routes.route_clearance(ctx)).items()}
 
 
 def extra_s(ctx) -> dict[int, float]:
