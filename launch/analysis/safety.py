@@ -34,9 +34,10 @@ from pathlib import Path
 import msgspec
 from mcap.reader import make_reader
 
-from shoal import keys, wire
+from shoal import keys, policy, wire
 from shoal import scenario as sc
 from shoal.launch.inputs.faults import settle_time
+from shoal.vehicle import rightofway
 
 #: m/s: a hull-hull contact faster than this is a collision (a hull at half its cruise
 #: speed, 0.5 m/s, meeting a hull at rest; slower touches are the pushes of crowding)
@@ -49,8 +50,12 @@ _DEC = {t.__name__: msgspec.json.Decoder(t) for t in (wire.Status, wire.Rx, wire
 def default_budget(s: sc.Scenario) -> float:
     """Sim seconds allowed from the last heal to a complete formation: detecting a loss
     (``lost_after_s``), one more epoch change (the coordinator's wait, a rejoin round of
-    ``heartbeat_s``), then a rescan, sharing and transit (~120 s on small swarms)."""
-    return s.strategy.lost_after_s + 2 * s.strategy.heartbeat_s + 180.0
+    ``heartbeat_s``), then a rescan, sharing and transit (~120 s on small swarms), and
+    with ``strategy.crossing = "priority"`` the right-of-way schedule's bound on a start
+    delay (:data:`shoal.vehicle.rightofway.MAX_DELAY_S`: a wait the protocol itself may
+    add before a leg, docs/clutter.md "Legs that meet")."""
+    wait = rightofway.MAX_DELAY_S if policy.of(s).crossing_priority else 0.0
+    return s.strategy.lost_after_s + 2 * s.strategy.heartbeat_s + 180.0 + wait
 
 
 def read_bus(path: Path) -> dict:

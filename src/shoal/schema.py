@@ -129,15 +129,17 @@ class Strategy(_S):
     #: announcements go on while moving; a conflict still opens a new epoch).  "complete"
     #: spreads the plans over the sharing tail: safe with settle_wait = "heard" only (with
     #: "own" swarm-21 settled on neighbours not yet moved, 36-76 % distance errors;
-    #: docs/performance.md "#16")
-    commit: Literal["agreed", "complete"] = "complete"
+    #: docs/performance.md "#16").  "agreed" is the default: with "complete" the shipped
+    #: reef-dense-21 did not converge (members that planned early were unplaced - outside
+    #: the planned component of the perception graph - and the epoch ended with 16 of 21)
+    commit: Literal["agreed", "complete"] = "agreed"
     #: the settle wait before an unhampered vehicle's ADWCC loops (shoal.vehicle.legclock):
     #: "own" = the near members' longest leg counted from the own plan; "heard" = each near
     #: member's leg counted from its plan as its heartbeats say (they carry the plan's
     #: age), over for a member heard past its leg; "done" = as "heard", or once
     #: SETTLE_QUORUM near members are heard past their legs, and the loops then count only
     #: the members heard past their legs (docs/performance.md "#16")
-    settle_wait: Literal["own", "heard", "done"] = "heard"
+    settle_wait: Literal["own", "heard", "done"] = "own"
     #: a leg: "dead-reckoned" = the planned vector by odometry (Strategy 1 (1)); "closed" =
     #: members heard past their legs and seen on the way correct the end of the leg by one
     #: short move (shoal.vehicle.closedloop, docs/performance.md "#16")
