@@ -30,19 +30,15 @@ from shoal import plugins, policy
 from shoal.ids import vehicle_ids
 from shoal.scenario import eps_tr
 
-from . import rightofway
 from .closedloop import LegFix
 from .detour import detour
 from .estimate import inliers
-from .legclock import SETTLE_QUORUM, heard_wait
+from .legclock import SETTLE_QUORUM, heard_wait, near_legs
 from .loop import control_loop
 from .motion import (
     OUTLIER_FLOOR,
     RECHECK_S,
     RESUME_EPS,
-    SECTOR_RANGE,
-    SETTLE_MARGIN_S,
-    SETTLE_SPEED,
     MotionContext,
     Proc,
     _measure,
@@ -94,14 +90,9 @@ def hold(ctx: MotionContext) -> Generator[Request, object, None]:
 def transit_all_s(ctx: MotionContext) -> float:
     """When the members the settle loop will look at (slots within camera range of mine)
     should have ended their legs, in s after the plan: their longest leg at ``SETTLE_SPEED``
-    of full speed plus a half turn and a margin."""
-    v, me = ctx.sc.vehicle, np.asarray(ctx.plan.slot[ctx.me], dtype=float)
-    reach = SECTOR_RANGE * ctx.sc.camera.range_m
-    late = rightofway.extra_s(ctx)  # waits and side steps of the plan's schedule
-    legs = [d / (SETTLE_SPEED * v.max_speed) + late.get(j, 0.0)
-            for j, (d, _) in ctx.plan.legs.items()
-            if float(np.hypot(*(np.asarray(ctx.plan.slot[j], dtype=float) - me))) <= reach]
-    return max(legs, default=0.0) + 180.0 / v.yaw_rate_deg_s + SETTLE_MARGIN_S
+    of full speed plus a half turn and a margin, waits and side steps of the plan's schedule
+    included (:func:`.legclock.near_legs`, my own leg among them)."""
+    return max(near_legs(ctx, with_me=True).values())
 
 
 def settle_wait(ctx: MotionContext, t0: float) -> Generator[Request, object, None]:
@@ -113,9 +104,9 @@ def settle_wait(ctx: MotionContext, t0: float) -> Generator[Request, object, Non
         cap = t0 + transit_all_s(ctx) + ctx.sc.strategy.lost_after_s
         yield from heard_wait(ctx, t0, cap, SETTLE_QUORUM if pol.settle_done else None)
         return
-    now = yield Wait(0.0)
-    if t0 + transit_all_s(ctx) > now:
-        yield Wait(t0 + transit_all_s(ctx) - now)
+    now, end = (yield Wait(0.0)), t0 + transit_all_s(ctx)
+    if end > now:
+        yield Wait(end - now)
 
 
 class Hybrid:

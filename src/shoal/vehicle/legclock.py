@@ -114,12 +114,13 @@ class LegClock:
         return self.planned.get(j, math.inf if j in self.direct else t0)
 
 
-def near_legs(ctx) -> dict[int, float]:
-    """``{member: s from its plan to the end of its leg}`` for the other members whose slots
-    are within the settle loop's camera reach of mine (the same members and the same time
-    as :func:`shoal.vehicle.controllers.transit_all_s`: the leg at ``SETTLE_SPEED`` of full
-    speed, a half turn, a margin, plus the member's start delay and side step of the
-    right-of-way schedule, :func:`shoal.vehicle.rightofway.extra_s`)."""
+def near_legs(ctx, with_me: bool = False) -> dict[int, float]:
+    """``{member: s from its plan to the end of its leg}`` for the other members (and
+    myself, ``with_me``) whose slots are within the settle loop's camera reach of mine: the
+    leg at ``SETTLE_SPEED`` of full speed, a half turn, a margin, plus the member's start
+    delay and side step of the right-of-way schedule
+    (:func:`shoal.vehicle.rightofway.extra_s`).  The longest of them, with mine, is the
+    ``"own"`` wait (:func:`shoal.vehicle.controllers.transit_all_s`)."""
     v, plan = ctx.sc.vehicle, ctx.plan
     me = np.asarray(plan.slot[ctx.me], dtype=float)
     reach = SECTOR_RANGE * ctx.sc.camera.range_m
@@ -127,7 +128,7 @@ def near_legs(ctx) -> dict[int, float]:
     late = rightofway.extra_s(ctx)
     return {j: d / (SETTLE_SPEED * v.max_speed) + late.get(j, 0.0) + tail
             for j, (d, _) in plan.legs.items()
-            if j != ctx.me
+            if (with_me or j != ctx.me)
             and float(np.hypot(*(np.asarray(plan.slot[j], dtype=float) - me))) <= reach}
 
 
@@ -137,11 +138,11 @@ def heard_wait(ctx, t0: float, cap: float, quorum: int | None = None
     its heartbeats said (:class:`LegClock` in ``ctx.peers``; own plan at ``t0``), at most
     until ``cap`` (sim time); with a ``quorum`` (``"done"``) also until that many near members (or all of
     them, if fewer) are heard past their legs.  Looks again every ``POLL_S``."""
-    legs = near_legs(ctx)
+    legs, after = near_legs(ctx), rightofway.afters(ctx)
     need = min(quorum, len(legs)) if quorum is not None else None
     while True:
         now = yield Wait(0.0)
-        due = min(ctx.peers.legs_end(legs, t0, rightofway.afters(ctx)), cap)
+        due = min(ctx.peers.legs_end(legs, t0, after), cap)
         if due <= now + 1e-9 or (need and len(ctx.peers.done.intersection(legs)) >= need):
             return
         yield Wait(min(due - now, POLL_S))
