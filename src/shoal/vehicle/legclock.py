@@ -103,11 +103,16 @@ class LegClock:
         for j, need in legs.items():
             if j in self.done:
                 continue
-            start = max([self.start(j, t0)] + [self.planned.get(k, t0)
-                                               for k in (after or {}).get(j, ())
-                                               if k not in self.done])
+            start = max(self.start(j, t0), self.latest_plan((after or {}).get(j, ()), t0))
             end = max(end, start + need)
         return end
+
+    def latest_plan(self, members, t0: float) -> float:
+        """The latest heard plan time of ``members`` not yet past their legs, one not heard
+        planning counting as ``t0`` (``-inf`` for none): the base a right-of-way wait
+        counts from (:func:`shoal.vehicle.rightofway.start_base`)."""
+        return max((self.planned.get(k, t0) for k in members if k not in self.done),
+                   default=-math.inf)
 
     def start(self, j: int, t0: float) -> float:
         """Member ``j``'s plan time as far as heard (:meth:`legs_end`)."""

@@ -243,13 +243,22 @@ def _reach(s: _Sched, way: list, p: _Leg) -> bool:
                                 pts[:, None, 1] - p.pts[None, :, 1])) < reach)
 
 
+def schedule_of(ctx) -> dict[int, Turn]:
+    """The schedule of the vehicle's plan (:func:`schedule`); empty without the switch or
+    with a single member."""
+    if not policy.of(ctx.sc).crossing_priority or len(ctx.plan.slot) < 2:
+        return {}
+    return schedule(ctx.plan, ctx.sc, routes.route_clearance(ctx))
+
+
 def before_leg(ctx):
     """The transit's hook (a generator procedure): step aside and wait as the schedule
     says; True if the vehicle moved (its leg then starts from where it is)."""
-    if not policy.of(ctx.sc).crossing_priority or len(ctx.plan.slot) < 2:
+    sch = schedule_of(ctx)
+    if not sch:
         return False
     t0 = yield Wait(0.0)
-    turn = schedule(ctx.plan, ctx.sc, routes.route_clearance(ctx))[ctx.me]
+    turn = sch[ctx.me]
     moved = False
     if turn.via is not None:
         vec = np.asarray(turn.via) - ctx.position()
@@ -285,29 +294,19 @@ def start_base(ctx, turn: Turn, t0: float) -> float:
     peers = getattr(ctx, "peers", None)
     if peers is None or not turn.after:
         return t0
-    base = t0
-    for j in turn.after:
-        if j in peers.done:
-            continue
-        base = max(base, peers.planned.get(j, t0))
-    return base
+    return max(t0, peers.latest_plan(turn.after, t0))
 
 
 def afters(ctx) -> dict[int, tuple[int, ...]]:
     """Each member's :attr:`Turn.after` (whose plans its wait counts from); empty without
     the switch."""
-    if not policy.of(ctx.sc).crossing_priority or len(ctx.plan.slot) < 2:
-        return {}
-    return {j: t.after for j, t in schedule(ctx.plan, ctx.sc,
-                                            routes.route_clearance(ctx)).items()}
+    return {j: t.after for j, t in schedule_of(ctx).items()}
 
 
 def extra_s(ctx) -> dict[int, float]:
     """How much later than its plain leg each member ends (its wait and side step), for
     the settle wait; empty without the switch."""
-    if not policy.of(ctx.sc).crossing_priority or len(ctx.plan.slot) < 2:
-        return {}
-    sch = schedule(ctx.plan, ctx.sc, routes.route_clearance(ctx))
+    sch = schedule_of(ctx)
     v = ctx.sc.vehicle.max_speed
     return {j: t.wait_s + (2 * math.dist(t.via, ctx.plan.positions[j]) / v
                            if t.via is not None else 0.0) for j, t in sch.items()}
