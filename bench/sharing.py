@@ -45,7 +45,7 @@ def _harness():
 
 
 def one(n: int, seed: int, loss: float, mac: str | None = None, max_s: float = 3000.0,
-        strategy: dict | None = None) -> dict:
+        strategy: dict | None = None, dt: float | None = None) -> dict:
     side = 3.0 * math.sqrt(n)
     channel = {"loss": loss, "collisions": "none"} if mac is None else {"loss": loss, "mac": mac}
     sc = scenario.from_dict({
@@ -53,7 +53,9 @@ def one(n: int, seed: int, loss: float, mac: str | None = None, max_s: float = 3
         "swarm": {"count": n, "spawn": {"area": [[0.0, 0.0], [side, side]],
                                         "min_separation": 1.5}}})
     poses = {p.id: (p.x, p.y, p.heading_deg) for p in spawn.initial_poses(sc)}
-    h = _harness()(sc, poses, seed=seed)
+    # the harness steps at the world's dt (as the runners do) unless told: a TDMA release
+    # is up to one step late, and the slot has room for one world step only
+    h = _harness()(sc, poses, seed=seed, dt=dt or sc.world.dt)
     entered, planned = {}, {}
 
     def watch(h) -> bool:
@@ -89,6 +91,8 @@ def main() -> int:
     p.add_argument("--macs", nargs="+", choices=scenario.MACS[1:],
                    help="shared medium on, one row per MAC")
     p.add_argument("--max-s", type=float, default=3000.0, help="sim seconds per run, at most")
+    p.add_argument("--dt", type=float, default=None,
+                   help="harness step (s); default the scenario's world.dt (0.05)")
     p.add_argument("--strategy", action="append", default=[], metavar="KEY=VALUE",
                    help="a strategy switch for every run, e.g. share_pace=duty")
     a = p.parse_args()
@@ -103,7 +107,7 @@ def main() -> int:
     for n in a.n:
         rows, t0 = [], time.perf_counter()
         for seed in range(a.seeds):
-            rows.append(one(n, seed, a.loss, strategy=a.strategy))
+            rows.append(one(n, seed, a.loss, strategy=a.strategy, dt=a.dt))
         wall = (time.perf_counter() - t0) / a.seeds
         ok = sum(r["ok"] for r in rows)
 
@@ -128,7 +132,8 @@ def medium_table(a) -> int:
     for n in a.n:
         for mac in a.macs:
             t0 = time.perf_counter()
-            rows = [one(n, seed, a.loss, mac, a.max_s, a.strategy) for seed in range(a.seeds)]
+            rows = [one(n, seed, a.loss, mac, a.max_s, a.strategy, a.dt)
+                    for seed in range(a.seeds)]
             wall = (time.perf_counter() - t0) / a.seeds
             ok = [r for r in rows if r["ok"]]
             t = [r["t_agree"] for r in ok]

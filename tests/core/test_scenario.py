@@ -81,7 +81,7 @@ def test_bad_toml_is_a_scenario_error():
 
 # ------------------------------------------------------------------ profiles (#15)
 SWITCHES = ("beta", "hampered", "loop_scan", "step", "stop_rule", "settle", "outliers",
-            "scan_motion", "rocks", "consensus_stop", "share_pace", "commit",
+            "scan_motion", "rocks", "consensus_stop", "share_pace", "commit", "hb_content", "hb_tab",
             "settle_wait", "transit", "routes",
             "crossing", "blocked_slot")
 

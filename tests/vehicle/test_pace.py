@@ -71,8 +71,11 @@ def test_fill_sends_a_short_packet_beside_a_long_one_without_starving_the_long_o
 
 
 def test_heartbeat_gap_is_one_frame_under_slot_pacing_and_the_duty_rule_otherwise():
-    mac, sc = tdma(2)
+    mac, fresh = tdma(2)
     cost = mac.cost(0.4)
+    # built when sent (hb_content = "sent"): kept queued, every own slot carries one
+    assert pace.hb_gap(fresh, mac, cost, GUARD) == 0.0
+    sc, _ = make(6, 0, channel={"collisions": "overlap"}, strategy={"hb_content": "queued"})
     assert pace.hb_gap(sc, mac, cost, GUARD) == pytest.approx(mac.frame, rel=1e-5)
     assert pace.hb_gap(sc, mac, cost, GUARD) < mac.frame
     duty, _ = make(6, 0, channel={"collisions": "overlap"}, strategy={"share_pace": "duty"})

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from shoal import policy
 from shoal.scenario import Scenario
 
 from . import acoustic as ac
@@ -62,7 +63,14 @@ class Heartbeats:
         if name == "hbsoon" and p.now < self._last_hb + gap:
             p.timer("hbsoon", self._last_hb + gap)  # too soon for the air: later
             return
-        p.send(self._heartbeat(), pace.hb_prio(p.txq.fill, CONTROL, DATA), "hb")
+        bits = self._age_bits()
+        payload = self._heartbeat(bits, self.sc.channel.max_packet_bytes)
+        build = None
+        if policy.of(self.sc).hb_at_send:
+            build = lambda n: self._heartbeat(bits, n)  # noqa: E731
+        elif p.txq.pair_max:  # the queued one, unless it must shrink beside a fragment
+            build = lambda n: None if n >= len(payload) else self._heartbeat(bits, n)  # noqa: E731
+        p.send(payload, pace.hb_prio(p.txq.fill, CONTROL, DATA), "hb", build=build)
         self._last_hb = p.now
         if name == "hb":
             hb = self.sc.strategy.heartbeat_s
@@ -80,19 +88,36 @@ class Heartbeats:
             self._gap = (n, pace.hb_gap(self.sc, self.p.txq.mac, self.p.txq.cost(size), GUARD))
         return self._gap[1]
 
-    def _heartbeat(self) -> bytes:
-        """The heartbeat to send; it carries the age buckets once per ``heartbeat_s`` (the
-        extra heartbeats of the sharing phase are acknowledgements and do without)."""
+    def _age_bits(self) -> int:
+        """The age buckets' width for the next heartbeat: they go once per ``heartbeat_s``
+        (the extra heartbeats of the sharing phase are acknowledgements and do without)."""
+        p, n = self.p, len(self.p.roster)
+        if p.now - self._last_ages >= 0.9 * min(SHARE_HB_S, self.sc.strategy.heartbeat_s):
+            self._last_ages = p.now
+            return ac.best_age_bits(n, self.sc.channel.max_packet_bytes)
+        return 0
+
+    def _heartbeat(self, bits: int, max_len: int) -> bytes | None:
+        """A heartbeat of the state now with age buckets of ``bits`` bits, at most
+        ``max_len`` bytes with the plan-age byte (left out if it does not fit; coarser
+        buckets, down to none, if they do not; None if nothing fits).  Under
+        ``strategy.hb_content = "sent"`` the send queue calls this again when the heartbeat
+        goes on the air, at most the queued length, or less beside a table fragment
+        (:meth:`shoal.vehicle.radio.TxQueue.put`'s ``build``): under TDMA a heartbeat waits
+        up to a frame for the own slot, and one built when queued showed tables missing
+        that had come meanwhile - stale NACKs that drew needless repairs into the next
+        slots (docs/performance.md "#16, third round")."""
         p = self.p
         sh, committed = self._view()
         n = len(p.roster)
         none = (False,) * n
-        bits = 0
-        if p.now - self._last_ages >= 0.9 * min(SHARE_HB_S, self.sc.strategy.heartbeat_s):
-            bits = ac.best_age_bits(n, self.sc.channel.max_packet_bytes)
-            self._last_ages = p.now
+        if ac.hb_size(n, bits) > max_len:
+            fit = [b for b in ac.AGE_BITS if b < bits and ac.hb_size(n, b) <= max_len]
+            if not fit:
+                return None
+            bits = fit[-1]
         age = self._plan_age() if committed else None
-        if age is not None and ac.hb_size(n, bits) + 1 > self.sc.channel.max_packet_bytes:
+        if age is not None and ac.hb_size(n, bits) + 1 > max_len:
             age = None  # no room for the plan-age byte: the older layout
         return ac.encode_heartbeat(ac.Heartbeat(
             epoch=p.epoch, phase=p.phase, committed=committed,

@@ -52,7 +52,7 @@ from .tables import TableSharing
 STATUS_S = 2.0
 #: counter of a decoded packet's kind, by its type (what ``ac.kind_of`` names its bytes)
 _RX_COUNTER = {ac.TabFragment: "rx_tab", ac.Heartbeat: "rx_hb", ac.EpochAnnounce: "rx_epoch",
-               ac.Join: "rx_join"}
+               ac.Join: "rx_join", ac.HbTab: "rx_hbtab"}
 
 
 class Vehicle:
@@ -72,7 +72,8 @@ class Vehicle:
         self._id_set = frozenset(self.ids)
         mac = make_mac(self.vid, sc)
         p = self.p = Port(self.vid, rng, TxQueue(sc.channel.bitrate_bps, mac,
-                                                 fill=pace.slotted(sc, mac)),
+                                                 fill=pace.slotted(sc, mac),
+                                                 pair_max=pace.pair_bytes(sc, mac)),
                           self._publish)
         p.roster = self.ids
         self.legs = LegClock()
@@ -153,7 +154,7 @@ class Vehicle:
             p.counters[f"tx_packets_{phase}"] += 1
             p.counters[f"tx_bytes_{phase}"] += len(payload)
             p.counters[f"tx_{kind}"] += 1
-            if kind == "tab":
+            if kind in ("tab", "hbtab"):
                 self.tables.sent(payload)
         if len(p.txq) and p.timers.get("tx") != float(p.txq.free_at):
             p.timer("tx", p.txq.free_at)  # (armed already: not again per message)
@@ -345,16 +346,22 @@ class Vehicle:
         p.counters[_RX_COUNTER[type(pkt)]] += 1  # = f"rx_{ac.kind_of(rx.payload)}"
         self.members.heard(rx.src, p.now)
         self.legs.heard_from(rx.src)
-        if isinstance(pkt, ac.TabFragment):
-            if self.tables.on_fragment(pkt):
-                self.beats.soon()
-                self._check_agreement()
+        if isinstance(pkt, ac.HbTab):  # the fragment, then the heartbeat
+            self._on_tab(pkt.frag)
+            self._on_hb(rx.src, pkt.hb)
+        elif isinstance(pkt, ac.TabFragment):
+            self._on_tab(pkt)
         elif isinstance(pkt, ac.Heartbeat):
             self._on_hb(rx.src, pkt)
         elif isinstance(pkt, ac.EpochAnnounce):
             self.epochs.on_announce(pkt)
         elif isinstance(pkt, ac.Join):
             self.epochs.on_join(pkt)
+
+    def _on_tab(self, f: ac.TabFragment) -> None:
+        if self.tables.on_fragment(f):
+            self.beats.soon()
+            self._check_agreement()
 
     def _on_hb(self, src: int, hb: ac.Heartbeat) -> None:
         p = self.p

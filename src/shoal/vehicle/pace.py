@@ -24,6 +24,7 @@ from __future__ import annotations
 from shoal import policy
 from shoal.scenario import Scenario
 
+from . import acoustic as ac
 from .mac import NoMac, Tdma
 
 #: heartbeats at most one per HB_DUTY medium costs of one under ``share_pace = "duty"`` (a
@@ -39,11 +40,34 @@ def slotted(sc: Scenario, mac: NoMac) -> bool:
     return policy.of(sc).slot_pace and isinstance(mac, Tdma)
 
 
+def pair_bytes(sc: Scenario, mac: NoMac) -> int:
+    """The HBTAB packet size (``strategy.hb_tab = "one"``, under TDMA only: there a slot is
+    one packet, and a heartbeat and a fragment apart took two slots - the NACKs and the
+    repairs then went every other frame; docs/performance.md "#16, third round"): the
+    channel's maximum packet, or 0 (off)."""
+    return sc.channel.max_packet_bytes if policy.of(sc).hb_tab and isinstance(mac, Tdma) \
+        else 0
+
+
+def frag_bytes(sc: Scenario, mac: NoMac, nroster: int) -> int:
+    """The largest table fragment to send for a roster of ``nroster``: one that fits an
+    HBTAB beside an age-less heartbeat when ``pair_bytes`` is on (if one entry fits),
+    else the channel's maximum packet.  The same for every vehicle of an epoch (a function
+    of the scenario and the roster), so a repair's fragments match the origin's."""
+    if pair_bytes(sc, mac):
+        room = ac.tab_bytes_beside_hb(sc.channel.max_packet_bytes, nroster)
+        if room:
+            return room
+    return sc.channel.max_packet_bytes
+
+
 def hb_gap(sc: Scenario, mac: NoMac, medium_cost: float, guard: float) -> float:
     """Least spacing of two heartbeats of one vehicle (s).  ``medium_cost``: what one
     heartbeat costs under the MAC (``TxQueue.cost``).  Under ``"slot"`` with TDMA: one
     frame less a hair, so the next own slot always qualifies."""
     if slotted(sc, mac):
+        if policy.of(sc).hb_at_send:
+            return 0.0  # built when sent: kept queued, so every own slot carries one
         return mac.frame * (1.0 - 1e-6)
     return HB_DUTY * guard * medium_cost
 

@@ -61,9 +61,11 @@ class Port:
         if name not in self.timers:
             self.timer(name, self.now + float(self.rng.uniform(*lo_hi)))
 
-    def send(self, payload: bytes, prio: int, key: object = None, cancel=None) -> None:
-        """Queue an acoustic packet (sent when the queue and the MAC allow)."""
-        self.txq.put(payload, prio, key, self.phase, cancel)
+    def send(self, payload: bytes, prio: int, key: object = None, cancel=None,
+             build=None) -> None:
+        """Queue an acoustic packet (sent when the queue and the MAC allow; ``build``:
+        :meth:`shoal.vehicle.radio.TxQueue.put`)."""
+        self.txq.put(payload, prio, key, self.phase, cancel, build)
 
     def set_phase(self, phase: str) -> None:
         if phase != self.phase:

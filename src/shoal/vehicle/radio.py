@@ -18,8 +18,9 @@ import itertools
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from . import acoustic as ac
 from .mac import NoMac
-from .pace import fill_pick
+from .pace import FILL_LOOKAHEAD, fill_pick
 
 GUARD = 1.05
 CONTROL, DATA = 0, 1
@@ -33,18 +34,25 @@ class _Item:
     payload: bytes
     phase: str
     cancel: Callable[[], bool] | None = None
+    #: ``build(n)``: the payload as it should go out now, at most ``n`` bytes, or None to
+    #: send the queued one (a heartbeat says the state at sending, not at queueing)
+    build: Callable[[int], bytes | None] | None = None
 
 
 class TxQueue:
     """Items in a heap by (prio, order) with a key index, so a put, a replace and a pop are
     O(log n) (a 1000-vehicle swarm queues hundreds of repair fragments per vehicle)."""
 
-    def __init__(self, bitrate_bps: float, mac=None, fill: bool = False):
+    def __init__(self, bitrate_bps: float, mac=None, fill: bool = False, pair_max: int = 0):
         self.bitrate = float(bitrate_bps)
         self.mac = mac if mac is not None else NoMac()
         #: a packet that fits the rest of the MAC's slot may go ahead of a blocked head
         #: (``strategy.share_pace = "slot"``, :func:`shoal.vehicle.pace.fill_pick`)
         self.fill = bool(fill)
+        #: > 0: a heartbeat and a table fragment go as one HBTAB packet of at most this
+        #: many bytes when the MAC releases it (``strategy.hb_tab = "one"``, :meth:`_pair`)
+        self.pair_max = int(pair_max)
+        self.paired = 0
         self._heap: list[tuple[int, int, _Item]] = []
         self._live: dict[int, _Item] = {}  # order -> item still queued
         self._keyed: dict[object, _Item] = {}
@@ -63,14 +71,15 @@ class TxQueue:
         return self.mac.cost(self.airtime(nbytes))
 
     def put(self, payload: bytes, prio: int = DATA, key: object = None, phase: str = "",
-            cancel: Callable[[], bool] | None = None) -> None:
+            cancel: Callable[[], bool] | None = None,
+            build: Callable[[int], bytes | None] | None = None) -> None:
         if key is not None:
             it = self._keyed.get(key)
             if it is not None:  # replaced in place: keeps its turn
-                it.payload, it.phase = payload, phase
+                it.payload, it.phase, it.build = payload, phase, build
                 it.cancel = cancel if it.cancel is not None else None
                 return
-        it = _Item(prio, next(self._order), key, bytes(payload), phase, cancel)
+        it = _Item(prio, next(self._order), key, bytes(payload), phase, cancel, build)
         self._live[it.order] = it
         if key is not None:
             self._keyed[key] = it
@@ -112,7 +121,50 @@ class TxQueue:
             if it.cancel is not None and it.cancel():
                 self.cancelled += 1
                 continue
-            self.free_at = max(now, self.free_at) + GUARD * self.airtime(len(it.payload))
-            self.mac.sent(now, self.airtime(len(it.payload)))
-            out.append((it.payload, it.phase))
+            payload = self._fresh(it, len(it.payload)) or it.payload
+            mate = self._pair(it, now) if self.pair_max else None
+            if mate is not None:
+                self._drop(mate[0])  # left in the heap, stale
+                payload = mate[1]
+                self.paired += 1
+            self.free_at = max(now, self.free_at) + GUARD * self.airtime(len(payload))
+            self.mac.sent(now, self.airtime(len(payload)))
+            out.append((payload, it.phase))
         return out
+
+    @staticmethod
+    def _fresh(it: _Item, limit: int) -> bytes | None:
+        """The item's payload built now (its ``build``), if it has one within ``limit``."""
+        if it.build is None:
+            return None
+        fresh = it.build(limit)
+        return fresh if fresh is not None and len(fresh) <= limit else None
+
+    def _pair(self, it: _Item, now: float) -> tuple[_Item, bytes] | None:
+        """A queued mate for ``it`` and their HBTAB packet (:func:`shoal.vehicle.acoustic.
+        combine`), if the MAC releases it now: for a heartbeat the first of the next
+        ``FILL_LOOKAHEAD`` queued table fragments that fits beside it, for a fragment the
+        queued heartbeat.  A repair whose ``cancel`` holds is no mate (it is dropped at its
+        turn)."""
+        kind = it.payload[0] & 0x0F
+        if kind == ac.HB:
+            mates = [m for _, o, m in heapq.nsmallest(FILL_LOOKAHEAD + 1, self._heap)
+                     if self._live.get(o) is m and m is not it
+                     and m.payload[0] & 0x0F == ac.TAB]
+        elif kind == ac.TAB:
+            hb = self._keyed.get("hb")
+            mates = [hb] if hb is not None and hb.payload[0] & 0x0F == ac.HB else []
+        else:
+            return None
+        for m in mates:
+            if m.cancel is not None and m.cancel():
+                continue
+            hb_it, fr_it = (it, m) if kind == ac.HB else (m, it)
+            room = self.pair_max - len(fr_it.payload) + ac.HBTAB_SAVING
+            hb = self._fresh(hb_it, room) or hb_it.payload
+            if len(hb) > room or hb[1:5] != fr_it.payload[1:5]:
+                continue
+            out = ac.combine(hb, fr_it.payload)
+            if self.mac.release_at(now, self.airtime(len(out))) <= now + 1e-9:
+                return m, out
+        return None

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from shoal.scenario import Scenario
 
 from . import acoustic as ac
+from . import pace
 from .port import Port
 from .radio import DATA
 from .share import Sharing
@@ -76,15 +77,17 @@ class TableSharing:
         t0 = self.p.now
         heard = self._tab_heard
         cancel = (lambda: heard.get(origin, -1.0) > t0) if repair else None
-        for k, frag in enumerate(ac.encode_table(self.p.epoch, origin, entries,
-                                                 self.sc.channel.max_packet_bytes)):
+        size = pace.frag_bytes(self.sc, self.p.txq.mac, len(self.p.roster))
+        for k, frag in enumerate(ac.encode_table(self.p.epoch, origin, entries, size)):
             self.p.send(frag, DATA, ("tab", origin, k), cancel)
 
     def sent(self, payload: bytes) -> None:
         """A table fragment left the modem (it counts as heard for the repair hold-off)."""
         if self.sharing is not None:
             try:
-                self._tab_seen[ac.decode(payload).origin] = self.p.now
+                pkt = ac.decode(payload)
+                self._tab_seen[(pkt.frag if isinstance(pkt, ac.HbTab) else pkt).origin] = \
+                    self.p.now
             except ac.PacketError:
                 pass
 
