@@ -133,9 +133,10 @@ class Strategy(_S):
     #: reef-dense-21 did not converge (members that planned early were unplaced - outside
     #: the planned component of the perception graph - and the epoch ended with 16 of 21)
     commit: Literal["agreed", "complete"] = "agreed"
-    #: what a queued heartbeat says (shoal.vehicle.heartbeats): "queued" = the state when
-    #: it was queued; "sent" = the state when it goes on the air (under TDMA it waits up to
-    #: a frame for the own slot: a stale heartbeat asked for tables that had come meanwhile)
+    #: what a queued heartbeat says under TDMA (shoal.vehicle.heartbeats): "queued" = the
+    #: state when it was queued; "sent" = the state when it goes on the air, and one is kept
+    #: queued (it waits up to a frame for the own slot: a stale heartbeat asked for tables
+    #: that had come meanwhile)
     hb_content: Literal["queued", "sent"] = "sent"
     #: under TDMA (shoal.vehicle.pace.pair_bytes): "one" = a heartbeat and a table fragment
     #: go as one HBTAB packet (tables cut into fragments that fit beside a heartbeat), so a

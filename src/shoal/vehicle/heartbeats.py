@@ -14,7 +14,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from shoal import policy
 from shoal.scenario import Scenario
 
 from . import acoustic as ac
@@ -66,7 +65,7 @@ class Heartbeats:
         bits = self._age_bits()
         payload = self._heartbeat(bits, self.sc.channel.max_packet_bytes)
         build = None
-        if policy.of(self.sc).hb_at_send:
+        if pace.fresh_hb(self.sc, p.txq.mac):
             build = lambda n: self._heartbeat(bits, n)  # noqa: E731
         elif p.txq.pair_max:  # the queued one, unless it must shrink beside a fragment
             build = lambda n: None if n >= len(payload) else self._heartbeat(bits, n)  # noqa: E731

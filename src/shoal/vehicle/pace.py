@@ -40,6 +40,12 @@ def slotted(sc: Scenario, mac: NoMac) -> bool:
     return policy.of(sc).slot_pace and isinstance(mac, Tdma)
 
 
+def fresh_hb(sc: Scenario, mac: NoMac) -> bool:
+    """``strategy.hb_content = "sent"`` applies (under TDMA only: there a queued heartbeat
+    waits up to a frame for the own slot; with another MAC about one airtime)."""
+    return policy.of(sc).hb_at_send and isinstance(mac, Tdma)
+
+
 def pair_bytes(sc: Scenario, mac: NoMac) -> int:
     """The HBTAB packet size (``strategy.hb_tab = "one"``, under TDMA only: there a slot is
     one packet, and a heartbeat and a fragment apart took two slots - the NACKs and the
@@ -66,7 +72,7 @@ def hb_gap(sc: Scenario, mac: NoMac, medium_cost: float, guard: float) -> float:
     heartbeat costs under the MAC (``TxQueue.cost``).  Under ``"slot"`` with TDMA: one
     frame less a hair, so the next own slot always qualifies."""
     if slotted(sc, mac):
-        if policy.of(sc).hb_at_send:
+        if fresh_hb(sc, mac):
             return 0.0  # built when sent: kept queued, so every own slot carries one
         return mac.frame * (1.0 - 1e-6)
     return HB_DUTY * guard * medium_cost
