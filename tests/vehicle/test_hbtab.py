@@ -96,18 +96,27 @@ def test_combine_takes_only_a_heartbeat_and_a_fragment_of_one_epoch():
 
 
 @pytest.mark.parametrize("n", [2, 6, 10, 21, 30])
-def test_fragments_fit_beside_an_ageless_heartbeat(n):
+def test_tables_are_cut_into_the_fewest_fragments_as_even_as_can_be(n):
+    """Under hb_tab = "one" a table is as many fragments as with the packets apart (the
+    fewest), each but the last of the even share of the entries, and each fits an HBTAB beside an
+    age-less heartbeat whenever the even cut is small enough."""
     sc, _ = make(n, 0, channel={"collisions": "overlap"})
-    mac = make_mac(1, sc)
-    size = pace.frag_bytes(sc, mac, n)
-    ents = [(j, 0.1 * j, -0.1 * j) for j in range(1, 3 * n)]
-    for f in ac.encode_table((1, 1), 1, ents, size):
-        assert ac.hb_size(n, 0) + len(f) - ac.HBTAB_SAVING <= sc.channel.max_packet_bytes
     apart, _ = make(n, 0, channel={"collisions": "overlap"}, strategy={"hb_tab": "apart"})
-    assert pace.frag_bytes(apart, mac, n) == sc.channel.max_packet_bytes
+    mac, top = make_mac(1, sc), sc.channel.max_packet_bytes
+    room = ac.tab_bytes_beside_hb(top, n)
+    for k in range(0, 3 * n):
+        ents = [(j, 0.1 * j, -0.1 * j) for j in range(1, k + 1)]
+        cut = ac.encode_table((1, 1), 1, ents, pace.frag_bytes(sc, mac, n, k))
+        plain = ac.encode_table((1, 1), 1, ents, pace.frag_bytes(apart, mac, n, k))
+        assert len(cut) == len(plain) and all(len(f) <= top for f in cut)
+        even = -(-max(k, 1) // len(cut))  # entries of each fragment but the last
+        assert all(len(f) == 15 + even * ac.ENTRY_BYTES for f in cut[:-1])
+        if even * ac.ENTRY_BYTES + 15 <= room:
+            assert all(ac.hb_size(n, 0) + len(f) - ac.HBTAB_SAVING <= top for f in cut)
+    assert pace.frag_bytes(apart, mac, n, 9) == top
     assert pace.pair_bytes(apart, mac) == 0 and pace.pair_bytes(sc, mac) > 0
-    plain, _ = make(n, 0)  # no shared medium, no TDMA: no pairing
-    assert pace.pair_bytes(plain, make_mac(1, plain)) == 0
+    plain_sc, _ = make(n, 0)  # no shared medium, no TDMA: no pairing
+    assert pace.pair_bytes(plain_sc, make_mac(1, plain_sc)) == 0
 
 
 def tdma(index=1, n=6):

@@ -71,6 +71,7 @@ _I16 = 32767
 _TAB_HEAD = struct.Struct("<BHHHHBBH")  # kind, en, ec, origin, ver, idx, nfrag, count
 _TAB_TAIL = struct.Struct("<HHBBH")  # origin, ver, idx, nfrag, count (a TAB after its epoch)
 _ENTRY = struct.Struct("<Hhh")
+ENTRY_BYTES = _ENTRY.size
 _HB_HEAD = struct.Struct("<BHHBBIH")  # kind, en, ec, phase, flags, digest, nroster
 _EPOCH_HEAD = struct.Struct("<BHHB")  # kind, en, ec, bitmap bytes
 _JOIN = struct.Struct("<BHHHBBH")  # kind, en, ec, joiner, reason, hops, nonce
@@ -316,10 +317,11 @@ def combine(hb: bytes, frag: bytes) -> bytes:
     return _seal(bytes((_kind(HBTAB),)) + hb[1:-_CRC.size] + frag[5:-_CRC.size])
 
 
-def tab_bytes_beside_hb(max_bytes: int, nroster: int) -> int:
+def tab_bytes_beside_hb(max_bytes: int, nroster: int, age_bits: int = 0) -> int:
     """The largest TAB packet that still fits one HBTAB packet of ``max_bytes`` beside a
-    heartbeat of ``nroster`` members without age buckets (0 when not one entry fits)."""
-    room = max_bytes - hb_size(nroster, 0) + HBTAB_SAVING
+    heartbeat of ``nroster`` members with ``age_bits`` age buckets (0 when not one entry
+    fits)."""
+    room = max_bytes - hb_size(nroster, age_bits) + HBTAB_SAVING
     return room if entries_per_fragment(room) >= 1 else 0
 
 

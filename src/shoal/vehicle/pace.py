@@ -55,16 +55,22 @@ def pair_bytes(sc: Scenario, mac: NoMac) -> int:
         else 0
 
 
-def frag_bytes(sc: Scenario, mac: NoMac, nroster: int) -> int:
-    """The largest table fragment to send for a roster of ``nroster``: one that fits an
-    HBTAB beside an age-less heartbeat when ``pair_bytes`` is on (if one entry fits),
-    else the channel's maximum packet.  The same for every vehicle of an epoch (a function
-    of the scenario and the roster), so a repair's fragments match the origin's."""
-    if pair_bytes(sc, mac):
-        room = ac.tab_bytes_beside_hb(sc.channel.max_packet_bytes, nroster)
-        if room:
-            return room
-    return sc.channel.max_packet_bytes
+def frag_bytes(sc: Scenario, mac: NoMac, nroster: int, nentries: int) -> int:
+    """The largest table fragment to cut a table of ``nentries`` entries into, for a roster
+    of ``nroster``.  Without ``pair_bytes``: the channel's maximum packet.  With it: the
+    fewest fragments the maximum packet allows, each but the last of the even share
+    (9 entries: 5 + 4, not 8 + 1), so that as many as possible fit an HBTAB beside an age-less heartbeat (6
+    entries at 10 vehicles, 64 bytes) - more fragments than the fewest cost a slot each
+    (bench/sharing.py, docs/performance.md "Third round").  A function of the scenario,
+    the roster and the table, so every holder cuts a table the same way and a repair's
+    fragments match the origin's."""
+    top = sc.channel.max_packet_bytes
+    if not pair_bytes(sc, mac):
+        return top
+    per = ac.entries_per_fragment(top)
+    nfrag = max(1, -(-nentries // per))
+    even = -(-max(nentries, 1) // nfrag)
+    return top - (per - even) * ac.ENTRY_BYTES
 
 
 def hb_gap(sc: Scenario, mac: NoMac, medium_cost: float, guard: float) -> float:

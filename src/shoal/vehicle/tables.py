@@ -77,7 +77,7 @@ class TableSharing:
         t0 = self.p.now
         heard = self._tab_heard
         cancel = (lambda: heard.get(origin, -1.0) > t0) if repair else None
-        size = pace.frag_bytes(self.sc, self.p.txq.mac, len(self.p.roster))
+        size = pace.frag_bytes(self.sc, self.p.txq.mac, len(self.p.roster), len(entries))
         for k, frag in enumerate(ac.encode_table(self.p.epoch, origin, entries, size)):
             self.p.send(frag, DATA, ("tab", origin, k), cancel)
 
