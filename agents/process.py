@@ -39,6 +39,8 @@ from shoal.vehicle.machine import Vehicle
 FIFO_CAPACITY = 10_000
 IDLE_S = 0.002
 CLOSE_TIMEOUT_S = 4.0
+#: wall seconds between two ``Busy`` messages (at most a quarter of ``run.stall_grace_s``)
+BUSY_EVERY_S = 1.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -68,6 +70,9 @@ class Agent:
                     for k in keys.AGENT_KINDS_OUT}
         self.ack_pub = session.declare_publisher(keys.sync(run, vid, keys.SYNC_KIND_OUT),
                                                  congestion_control=block)
+        self.busy_pub = session.declare_publisher(keys.sync(run, vid, keys.SYNC_KIND_BUSY))
+        self.working = 0  # the step being handled now (0: none); read by the busy thread
+        self.busy_every_s = min(BUSY_EVERY_S, scenario.run.stall_grace_s / 4.0)
         self.queue: queue.SimpleQueue = queue.SimpleQueue()
         self.subs = [session.declare_subscriber(keys.agent(run, vid, k), self._pusher(k))
                      for k in keys.AGENT_KINDS_IN]
@@ -149,7 +154,7 @@ class Agent:
 
     def deliver(self, st: wire.Step, senses: list, rxs: list, t_recv: float) -> None:
         self.now = st.t
-        self.host_step = st.step
+        self.working = st.step
         status = None
         for m in self.host.deliver(st.step, st.t, senses, rxs):
             if type(m) is wire.Status:
@@ -162,7 +167,28 @@ class Agent:
         self.ack_pub.put(wire.encode(wire.Ack(
             src=self.vid, step=st.step, cmds=self.host.cmds, txs=self.host.tx_seq,
             timer=self.host.next_timer(), status=status)))
+        self.host_step, self.working = st.step, 0
         self.lag_max_ms = max(self.lag_max_ms, (self.clock() - t_recv) * 1000.0)
+
+    def busy(self) -> None:
+        """One ``Busy``: this process runs (the world tells a slow vehicle from a hung one
+        by it, docs/sync.md "Hangs")."""
+        self.busy_pub.put(wire.encode(wire.Busy(src=self.vid, handled=self.host_step,
+                                                working=self.working)))
+
+    def busy_thread(self, stop: StopFlag) -> threading.Thread:
+        """A thread that sends :meth:`busy` every :data:`BUSY_EVERY_S` until ``stop``.  It
+        needs the interpreter, so a process that is stopped (SIGSTOP) or hung in native
+        code holding the GIL falls silent, and is stalled after ``run.stall_grace_s``."""
+        def run() -> None:
+            while not stop.wait(self.busy_every_s):
+                try:
+                    self.busy()
+                except Exception:  # the session is closing: nothing left to tell
+                    return
+        t = threading.Thread(target=run, name="busy", daemon=True)
+        t.start()
+        return t
 
     # ------------------------------------------------------------------ outbound
     def last_status(self) -> None:
@@ -200,10 +226,12 @@ def main(args: argparse.Namespace) -> int:
     try:
         with main_thread_only():
             agent = Agent(zenoh, session, args.run, args.id, scenario)
+            busy = agent.busy_thread(stop)  # blocks the signals too: they go to this thread
         print(f"agent {args.id} ready", flush=True)
         try:
             agent.loop(stop)
         finally:
+            busy.join(2 * agent.busy_every_s)
             agent.last_status()
     finally:
         close_bounded(session, args.id)

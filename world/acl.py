@@ -115,12 +115,12 @@ def _rule(rid: str, messages, flows, key_exprs) -> dict[str, Any]:
 
 
 def _vehicle_rules(run: str, i: int) -> list[dict[str, Any]]:
-    out_keys = [keys.agent(run, i, k) for k in keys.AGENT_KINDS_OUT + (keys.SYNC_KIND_OUT,)]
+    out_keys = [keys.agent(run, i, k) for k in keys.AGENT_KINDS_OUT + keys.SYNC_KINDS_OUT]
     in_keys = [keys.agent(run, i, k) for k in keys.AGENT_KINDS_IN + (keys.SYNC_KIND_IN,)]
     # the subscriptions its publishers must be told about: exact (recorder) and the world's
     # wildcards; without them a declared publisher believes nobody listens and sends nothing
     listeners = out_keys + [keys.agent_wildcard(run, k)
-                            for k in keys.AGENT_KINDS_OUT + (keys.SYNC_KIND_OUT,)]
+                            for k in keys.AGENT_KINDS_OUT + keys.SYNC_KINDS_OUT]
     v = vehicle_user(i)
     return [
         # its own outputs: publish, and learn who listens (zenoh's write-side filtering)
@@ -135,7 +135,7 @@ def _vehicle_rules(run: str, i: int) -> list[dict[str, Any]]:
 
 def _world_rules(run: str) -> list[dict[str, Any]]:
     inbound = [keys.agent_wildcard(run, "cmd"), keys.agent_wildcard(run, "tx"), keys.ctl(run),
-               keys.agent_wildcard(run, keys.SYNC_KIND_OUT), keys.recorded(run)]
+               *(keys.agent_wildcard(run, k) for k in keys.SYNC_KINDS_OUT), keys.recorded(run)]
     outbound = [keys.agent_wildcard(run, "sense"), keys.agent_wildcard(run, "rx"),
                 keys.agent_wildcard(run, keys.SYNC_KIND_IN), f"{keys.prefix(run)}/world/**"]
     alive = f"{keys.prefix(run)}/alive/**"

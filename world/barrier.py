@@ -18,7 +18,9 @@ runner (``shoal.launch.inproc``):
 A peer is ``sync`` (waited for), ``paused`` (held by a pause fault: its batches wait, it
 is not waited for), ``dead`` (killed: ignored), ``restarting`` (the world waits for the
 new process) or ``stalled`` (it did not answer within ``run.stall_grace_s`` of wall time:
-no longer waited for; what it still sends is applied at the next step).
+no longer waited for; what it still sends is applied at the next step).  A vehicle that
+answers slowly but says it is busy (``Busy``, from a thread of its process) is not stalled
+(``world/loop.py`` ``check_stalls``).
 """
 
 from __future__ import annotations
@@ -54,6 +56,23 @@ class Peer:
     status: wire.Status | None = None       # latest Status that took effect
     held: list = field(default_factory=list)  # (key, msg) held while paused
     waited: float = 0.0        # wall seconds it has kept the world waiting, in a row
+    silent: float = 0.0        # of those, since it was last heard (an Ack or a Busy)
+
+    def heard(self) -> None:
+        """It answered (or is not waited for): both wait counters start again."""
+        self.waited = self.silent = 0.0
+
+    def overdue(self, waited: float, grace_s: float, busy_limit_s: float) -> str | None:
+        """It kept the world waiting ``waited`` more wall seconds: why it is to be declared
+        stalled, or None.  Silent (no Ack, no Busy) past ``grace_s``, or waited for past
+        ``busy_limit_s`` although it says it is busy (docs/sync.md "Hangs")."""
+        self.waited += waited
+        self.silent += waited
+        if self.silent > grace_s:
+            return f"no answer for {self.silent:.1f} s"
+        if self.waited > busy_limit_s:
+            return f"busy, no answer for {self.waited:.1f} s"
+        return None
 
     def taken(self, kind: str) -> None:
         """One Cmd / Tx of it took effect on arrival (it is not waited for)."""

@@ -86,12 +86,14 @@ class Loop:
             if kind == "rec":
                 self._recorded(data)
                 continue
-            parsed = keys.parse_sync(key) if kind == keys.SYNC_KIND_OUT else keys.parse_agent(key)
+            parsed = keys.parse_sync(key) if kind in keys.SYNC_KINDS_OUT else keys.parse_agent(key)
             if parsed is None or parsed[1] != kind:
                 self.n.drops[kind]["bad_key"] += 1
                 continue
             if kind == keys.SYNC_KIND_OUT:
                 self._ack(parsed[0], data)
+            elif kind == keys.SYNC_KIND_BUSY:
+                self._busy(parsed[0], data)
             else:
                 self._output(int(parsed[0]), kind, data)
         return len(got)
@@ -125,8 +127,22 @@ class Loop:
         if vid not in self.barrier.peers:
             self.n.drops["ack"]["invalid"] += 1
             return
+        self.barrier.peers[vid].heard()
         for st in self.barrier.ack(vid, ack, self.world.steps):
             self.bus.publish(keys.sync(self.run, vid, keys.SYNC_KIND_IN), st, sync=True)
+
+    def _busy(self, vid: int, data: bytes) -> None:
+        """The vehicle's process runs (docs/sync.md "Hangs"): it is slow, not hung."""
+        try:
+            wire.decode_from(data, wire.Busy, vid)
+        except wire.WireError as e:
+            self.n.drops["busy"][e.reason] += 1
+            return
+        p = self.barrier.peers.get(vid)
+        if p is None:
+            self.n.drops["busy"]["invalid"] += 1
+            return
+        p.silent = 0.0
 
     def _recorded(self, data: bytes) -> None:
         try:
@@ -206,11 +222,12 @@ class Loop:
         waited = self.clock() - t0
         self.limits.charge(f"vehicle {vid}", waited)
         p = self.barrier.peers[vid]
-        p.waited += waited
-        if p.waited <= self.scenario.run.stall_grace_s:
+        run = self.scenario.run
+        why = p.overdue(waited, run.stall_grace_s, run.busy_limit_s)
+        if why is None:
             return
-        self._stalled(vid, p.waited, "waited for it")
-        p.waited = 0.0
+        self._stalled(vid, p.waited, f"waited for it: {why}")
+        p.heard()
         if vid in self.restarting:
             del self.restarting[vid]
             self.barrier.set_state(vid, barrier.DEAD)
@@ -252,25 +269,28 @@ class Loop:
             self.bus.published - self.recorded > RECORD_WINDOW
 
     def check_stalls(self, who: list[int], waited: float) -> None:
-        """A vehicle that keeps the world waiting past ``run.stall_grace_s`` is declared
-        stalled: shown, counted, and no longer waited for."""
-        grace = self.scenario.run.stall_grace_s
+        """A vehicle that keeps the world waiting is declared stalled (shown, counted, no
+        longer waited for) when it has been *silent* - no Ack and no Busy - for
+        ``run.stall_grace_s`` of wall time, or has kept the world waiting for one answer
+        for ``run.busy_limit_s`` while saying it is busy (a loop that never ends)."""
+        run = self.scenario.run
         for vid in who:
             p = self.barrier.peers[vid]
-            p.waited = getattr(p, "waited", 0.0) + waited
-            if p.waited > grace:
+            why = p.overdue(waited, run.stall_grace_s, run.busy_limit_s)
+            if why is not None:
                 self.barrier.set_state(vid, barrier.STALLED)
-                self._stalled(vid, p.waited, "no answer")
+                self._stalled(vid, p.waited, why)
         for p in self.barrier.peers.values():
             if p.vid not in who:
-                p.waited = 0.0
+                p.heard()
 
     def _stalled(self, vid: int, waited: float, why: str) -> None:
         """Vehicle ``vid`` is no longer waited for: in world.json, an Event, a stderr line."""
-        self.n.stalled.append({"vehicle": vid, "t": float(self.world.t), "waited_s": waited})
+        self.n.stalled.append({"vehicle": vid, "t": float(self.world.t), "waited_s": waited,
+                               "why": why})
         self.event("stalled", {"vehicle": vid, "waited_s": round(waited, 3)})
-        print(f"shoal world: vehicle {vid} stalled ({why}: {waited:.1f} s of wall time at "
-              f"t={self.world.t:.2f}); going on without it", file=sys.stderr, flush=True)
+        print(f"shoal world: vehicle {vid} stalled ({why}; {waited:.1f} s of wall time in "
+              f"all, at t={self.world.t:.2f}); going on without it", file=sys.stderr, flush=True)
 
     def apply_due(self) -> None:
         """The vehicles' outputs that take effect at this state, in (id, order) order."""

@@ -72,7 +72,7 @@ def world_factory(spec: str):
 class Bus:
     """Subscribers, publishers and liveliness of the world's session.
 
-    The vehicles' ``cmd``, ``tx`` and ``ack`` and the recorder's progress arrive through
+    The vehicles' ``cmd``, ``tx``, ``ack`` and ``busy`` and the recorder's progress arrive through
     callbacks that only append ``(kind, key, bytes)`` to one queue, so the loop can block
     on it while it waits for a vehicle (a polled FIFO would add its poll interval to every
     wait of the barrier); ``ctl`` and liveliness are FIFO channels drained in the loop."""
@@ -83,7 +83,7 @@ class Bus:
         fifo = zenoh.handlers.FifoChannel
         self.subs = [session.declare_subscriber(keys.agent_wildcard(run, kind),
                                                 self._pusher(kind))
-                     for kind in ("cmd", "tx", keys.SYNC_KIND_OUT)]
+                     for kind in ("cmd", "tx") + keys.SYNC_KINDS_OUT]
         self.subs.append(session.declare_subscriber(keys.recorded(run), self._pusher("rec")))
         self.ctl = session.declare_subscriber(keys.ctl(run), fifo(1000))
         self.token = session.liveliness().declare_token(keys.alive(run, "world"))

@@ -74,6 +74,12 @@ def table(summary: dict) -> str:
          else f"{summary['rtf_achieved']:.1f}x" + _limited_by(summary)),
         ("wall", _sec(summary.get("wall_s"))),
     ]
+    stalled = ((summary.get("world") or {}).get("sync") or {}).get("stalled") or []
+    if stalled:  # docs/sync.md "Hangs": the barrier let go of them, so the run is not exact
+        ids = sorted({int(s["vehicle"]) for s in stalled})
+        rows.append(("NOT REPRODUCIBLE", f"{len(ids)} vehicle(s) stalled "
+                     f"(first at t={min(s['t'] for s in stalled):.1f} s: "
+                     f"{', '.join(map(str, ids[:8]))}{' ...' if len(ids) > 8 else ''})"))
     w = max(len(r[0]) for r in rows)
     head = f"{name} (seed {summary.get('seed')}): {col}"
     lines = [head, "-" * max(len(head), w + 20)]

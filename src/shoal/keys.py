@@ -9,8 +9,12 @@ ROOT = "shoal"
 AGENT_KINDS_OUT = ("cmd", "tx", "status")  # a vehicle publishes these
 AGENT_KINDS_IN = ("sense", "rx")  # a vehicle subscribes to these
 #: the sim-time barrier's keys (docs/sync.md): ``step`` world -> vehicle, ``ack`` vehicle ->
-#: world; control traffic, not recorded
-SYNC_KIND_IN, SYNC_KIND_OUT = "step", "ack"
+#: world, ``busy`` vehicle -> world (its process runs: a slow vehicle is not a hung one);
+#: control traffic, not recorded
+SYNC_KIND_IN, SYNC_KIND_OUT, SYNC_KIND_BUSY = "step", "ack", "busy"
+SYNC_KINDS = (SYNC_KIND_IN, SYNC_KIND_OUT, SYNC_KIND_BUSY)
+#: what a vehicle publishes on the barrier's keys
+SYNC_KINDS_OUT = (SYNC_KIND_OUT, SYNC_KIND_BUSY)
 
 
 def prefix(run: str) -> str:
@@ -21,7 +25,7 @@ def prefix(run: str) -> str:
 
 def agent(run: str, vid: VehicleId, kind: str) -> str:
     """``shoal/<run>/agent/<id>/<kind>``, kind in cmd|sense|tx|rx|status."""
-    if kind not in AGENT_KINDS_OUT + AGENT_KINDS_IN + (SYNC_KIND_IN, SYNC_KIND_OUT):
+    if kind not in AGENT_KINDS_OUT + AGENT_KINDS_IN + SYNC_KINDS:
         raise ValueError(f"unknown agent key kind {kind!r}")
     return f"{prefix(run)}/agent/{int(vid)}/{kind}"
 
@@ -46,17 +50,17 @@ def parse_agent(key: str) -> tuple[VehicleId, str] | None:
 
 
 def sync(run: str, vid: VehicleId, kind: str) -> str:
-    """``shoal/<run>/agent/<id>/<kind>`` for the barrier's kinds (step, ack)."""
-    if kind not in (SYNC_KIND_IN, SYNC_KIND_OUT):
+    """``shoal/<run>/agent/<id>/<kind>`` for the barrier's kinds (step, ack, busy)."""
+    if kind not in SYNC_KINDS:
         raise ValueError(f"unknown sync key kind {kind!r}")
     return f"{prefix(run)}/agent/{int(vid)}/{kind}"
 
 
 def parse_sync(key: str) -> tuple[VehicleId, str] | None:
-    """(id, kind) of a barrier key (``agent/<id>/step|ack``), or None."""
+    """(id, kind) of a barrier key (``agent/<id>/step|ack|busy``), or None."""
     parts = str(key).split("/")
     if len(parts) != 5 or parts[0] != ROOT or parts[2] != "agent" \
-            or parts[4] not in (SYNC_KIND_IN, SYNC_KIND_OUT) or not parts[3].isdigit():
+            or parts[4] not in SYNC_KINDS or not parts[3].isdigit():
         return None
     vid = int(parts[3])
     return (VehicleId(vid), parts[4]) if vid > 0 else None

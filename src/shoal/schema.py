@@ -165,9 +165,12 @@ class Run(_S):
     #: waits for its slowest vehicle, docs/sync.md); "max": as fast as the slowest allows
     rtf: Pos | Literal["max"] = 20.0
     max_sim_s: Pos = 1800.0
-    #: wall seconds a vehicle may keep the world waiting before it is declared stalled and
-    #: the world goes on without it (docs/sync.md)
+    #: wall seconds a vehicle may keep the world waiting *silent* (no Ack, no Busy) before
+    #: it is declared stalled and the world goes on without it (docs/sync.md)
     stall_grace_s: Pos = 10.0
+    #: wall seconds a vehicle that says it is busy (``Busy``, docs/sync.md "Hangs") may
+    #: keep the world waiting for one answer before it is declared stalled all the same
+    busy_limit_s: Pos = 600.0
     #: "barrier": the world waits for its slowest vehicle (docs/sync.md); "none": it waits
     #: for nobody, paced by the wall clock alone (results then depend on the machine)
     sync: Literal["barrier", "none"] = "barrier"

@@ -254,6 +254,20 @@ class Ack(_Msg, tag="ack"):
     v: Version = 1
 
 
+class Busy(_Msg, tag="busy"):
+    """Vehicle ``src`` -> world, about once a wall second from a thread beside the one
+    that drives the vehicle: "my process runs"; ``handled`` is the last step it
+    acknowledged, ``working`` the step it is handling now (0: none, it waits for input).
+
+    The world reads it only to tell a slow vehicle from a hung one (docs/sync.md "Hangs"):
+    it changes no sim-time quantity and is not recorded."""
+
+    src: Vid
+    handled: Seq
+    working: Seq = 0
+    v: Version = 1
+
+
 class Recorded(_Msg, tag="recorded"):
     """Recorder -> world: how many of the world's messages it has recorded (flow control:
     the world never runs more than a window ahead of the record)."""
@@ -262,12 +276,12 @@ class Recorded(_Msg, tag="recorded"):
     v: Version = 1
 
 
-Message = Cmd | Sense | Tx | Rx | Status | Clock | Truth | Event | Ctl | Step | Ack | Recorded
+Message = Cmd | Sense | Tx | Rx | Status | Clock | Truth | Event | Ctl | Step | Ack | Busy | Recorded
 
 _encoder = msgspec.msgpack.Encoder()
 _decoders = {
     t: msgspec.msgpack.Decoder(t) for t in (Cmd, Sense, Tx, Rx, Status, Clock, Truth, Event, Ctl, Step, Ack,
-              Recorded)
+              Busy, Recorded)
 }
 _any = msgspec.msgpack.Decoder(Message)
 

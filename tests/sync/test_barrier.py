@@ -93,3 +93,23 @@ def test_dead_and_paused_vehicles_are_not_waited_for_and_a_dead_ones_outputs_are
     assert bar.waiting_for(5) == [] and bar.take_due(5) == []
     bar.output(1, "cmd", b"late")
     assert bar.ignored == 1
+
+
+def test_a_vehicle_is_overdue_when_silent_past_the_grace_not_when_it_says_it_is_busy():
+    """docs/sync.md "Hangs": a slow vehicle that keeps saying Busy is waited for (up to
+    the busy limit); one that falls silent is stalled after the grace, however long it
+    had been busy before."""
+    p = b.Peer(1)
+    for _ in range(30):  # 30 s of waiting, a Busy every second
+        assert p.overdue(1.0, grace_s=2.5, busy_limit_s=60.0) is None
+        p.silent = 0.0  # what a Busy does (world/loop.py _busy)
+    assert p.waited == 30.0
+    assert p.overdue(1.0, 2.5, 60.0) is None and p.overdue(1.0, 2.5, 60.0) is None
+    assert p.overdue(1.0, 2.5, 60.0).startswith("no answer for 3.0")  # silent 3 s > 2.5
+    p.heard()
+    assert (p.waited, p.silent) == (0.0, 0.0)
+    answers = []
+    while not any(answers):
+        answers.append(p.overdue(1.0, 2.5, 60.0))
+        p.silent = 0.0
+    assert len(answers) == 61 and answers[-1].startswith("busy, no answer for 61.0")

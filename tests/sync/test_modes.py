@@ -21,11 +21,11 @@ SHOAL = (sys.executable, "-m", "shoal.launch.cli")
 DIFFER = ("mode", "rtf_target", "scenario.run.rtf")
 
 
-def run(tmp_path, name, scenario, seed, *extra):
+def run(tmp_path, name, scenario, seed, *extra, env=None):
     out = tmp_path / name
     r = subprocess.run([*SHOAL, "run", scenario, "--seed", str(seed), "--out", str(out),
                         "--progress", "never", *extra], capture_output=True, text=True,
-                       timeout=600)
+                       timeout=600, env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     return json.loads((out / "summary.json").read_text())
 
@@ -139,3 +139,21 @@ def test_a_hung_vehicle_is_declared_stalled_and_the_swarm_goes_on(tmp_path):
     assert "vehicle 4 stalled" in (out / "logs" / "world.err").read_text()
     assert s["world"]["sim_s"] > stalled[0]["t"]  # the world went on
     assert s["converged"] and p.returncode == 0, stderr[-2000:]  # and the swarm completed
+
+
+@pytest.mark.system
+def test_a_slow_vehicle_is_waited_for_and_the_result_stays_exact(tmp_path):
+    """A vehicle whose plan takes longer than run.stall_grace_s of wall time (here every
+    vehicle's first assignment sleeps 2.5 s against a 1 s grace) says it is busy and is
+    waited for: nothing is stalled and the summary is the in-process one.  Before the
+    Busy message the world let go of every vehicle (reef-dense-21 on 2 cores: 17 of 21
+    stalled at the plan, and two runs of one seed differed)."""
+    here = os.path.dirname(__file__)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+        [here, *filter(None, [os.environ.get("PYTHONPATH")])])}
+    sets = ["--set", "strategy.assignment=slowassign:factory",
+            "--set", "run.stall_grace_s=1.0"]
+    ip = run(tmp_path, "inproc", "paper-blender-6", 1, "--inproc", *sets, env=env)
+    mp = run(tmp_path, "proc", "paper-blender-6", 1, "--rtf", "max", *sets, env=env)
+    assert mp["world"]["sync"]["stalled"] == []
+    assert ip["converged"] and first_difference(comparable(ip), comparable(mp)) is None

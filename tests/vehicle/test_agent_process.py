@@ -136,7 +136,7 @@ def test_agent_publishes_only_its_own_keys_and_exits_0_on_sigterm(scenario_file)
             assert last[-1].counters.get("adapter_drop_sense_misaddressed", 0) >= 1
             assert all(s.lag_ms >= 0 for s in w.statuses())
             mine = {keys.agent(RUN, VID, k) for k in keys.AGENT_KINDS_OUT}
-            mine.add(keys.sync(RUN, VID, keys.SYNC_KIND_OUT))
+            mine.update(keys.sync(RUN, VID, k) for k in keys.SYNC_KINDS_OUT)
             ours = {keys.agent(RUN, VID, "sense"), keys.sync(RUN, VID, keys.SYNC_KIND_IN)}
             assert set(w.seen) - ours <= mine
     finally:

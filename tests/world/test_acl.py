@@ -72,18 +72,19 @@ def test_generated_rules_confine_each_vehicle_to_its_own_keys(tmp_path):
         if not subject.startswith("vehicle"):
             continue
         i = int(subject.removeprefix("vehicle"))
-        own = {keys.agent(RUN, i, k) for k in ("cmd", "tx", "status", "sense", "rx", "step", "ack")}
+        own = {keys.agent(RUN, i, k)
+               for k in ("cmd", "tx", "status", "sense", "rx", "step", "ack", "busy")}
         own.add(keys.alive(RUN, f"agent/{i}"))
         for rid in pol["rules"]:
             r = rules[rid]
             if r["messages"] == ["declare_subscriber"] and r["flows"] == ["egress"]:
                 # only a notice that someone listens to what it may publish, no data
-                assert {k.rsplit("/", 1)[1] for k in r["key_exprs"]} <= {"cmd", "tx", "status", "ack"}
+                assert {k.rsplit("/", 1)[1] for k in r["key_exprs"]} <= {"cmd", "tx", "status", "ack", "busy"}
                 continue
             assert set(r["key_exprs"]) <= own, (subject, r)
             assert not any("*" in k for k in r["key_exprs"])
             if "put" in r["messages"] and "ingress" in r["flows"]:  # what it may publish
-                assert {k.rsplit("/", 1)[1] for k in r["key_exprs"]} <= {"cmd", "tx", "status", "ack"}
+                assert {k.rsplit("/", 1)[1] for k in r["key_exprs"]} <= {"cmd", "tx", "status", "ack", "busy"}
     truth_readers = {p["subjects"][0] for p in ac["policies"] for rid in p["rules"]
                      if "egress" in rules[rid]["flows"] and "put" in rules[rid]["messages"]
                      and any(k.endswith("/**") or k.endswith("/world/truth")
