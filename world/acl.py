@@ -137,7 +137,8 @@ def _world_rules(run: str) -> list[dict[str, Any]]:
     inbound = [keys.agent_wildcard(run, "cmd"), keys.agent_wildcard(run, "tx"), keys.ctl(run),
                *(keys.agent_wildcard(run, k) for k in keys.SYNC_KINDS_OUT), keys.recorded(run)]
     outbound = [keys.agent_wildcard(run, "sense"), keys.agent_wildcard(run, "rx"),
-                keys.agent_wildcard(run, keys.SYNC_KIND_IN), f"{keys.prefix(run)}/world/**"]
+                keys.agent_wildcard(run, keys.SYNC_KIND_IN), f"{keys.prefix(run)}/world/**",
+                keys.waiting(run)]
     alive = f"{keys.prefix(run)}/alive/**"
     return [
         _rule("world-sub", ["declare_subscriber"], ["ingress"], inbound),

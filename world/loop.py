@@ -22,6 +22,8 @@ from shoal.world.tally import Tally
 
 #: world messages the recorder may be behind before the world waits for it
 RECORD_WINDOW = 50_000
+#: wall seconds between two ``Waiting`` messages while the barrier holds the clock
+WAITING_EVERY_S = 1.0
 
 
 class Loop:
@@ -50,6 +52,7 @@ class Loop:
         self.recorded: int | None = None  # world messages the recorder has (None: none)
         self.started = self.stopped = False
         self.stop_reason = ""
+        self._told_waiting = -1e9  # wall time of the last Waiting
 
     # -- inbound
     def handle_controls(self) -> None:
@@ -221,6 +224,7 @@ class Loop:
         self.handle_liveliness()
         waited = self.clock() - t0
         self.limits.charge(f"vehicle {vid}", waited)
+        self.tell_waiting([vid])
         p = self.barrier.peers[vid]
         run = self.scenario.run
         why = p.overdue(waited, run.stall_grace_s, run.busy_limit_s)
@@ -260,6 +264,7 @@ class Loop:
             for vid in who:
                 self.limits.charge(f"vehicle {vid}", waited / len(who))
             self.check_stalls(who, waited)
+            self.tell_waiting(who)
         else:
             self.limits.charge("recorder", waited)
         return False
@@ -283,6 +288,20 @@ class Loop:
         for p in self.barrier.peers.values():
             if p.vid not in who:
                 p.heard()
+
+    def tell_waiting(self, who: list[int]) -> None:
+        """At most once a wall second while the clock stands: which of the vehicles it
+        waits for say they are busy (the launcher's watchdog reads it, docs/sync.md)."""
+        now = self.clock()
+        if now - self._told_waiting < WAITING_EVERY_S:
+            return
+        self._told_waiting = now
+        peers = self.barrier.peers
+        busy = tuple(v for v in who if peers[v].state == barrier.SYNC
+                     and peers[v].silent <= self.scenario.run.stall_grace_s)
+        if busy:
+            self.bus.publish(keys.waiting(self.run), wire.Waiting(
+                t=float(self.world.t), step=int(self.world.steps), busy=busy), sync=True)
 
     def _stalled(self, vid: int, waited: float, why: str) -> None:
         """Vehicle ``vid`` is no longer waited for: in world.json, an Event, a stderr line."""

@@ -65,6 +65,8 @@ class Launch:
         self.tail: dict | None = None
         #: messages the world published that are recorded, and the count last reported
         self.world_recorded, self._recorded_sent = 0, -1
+        #: (wall time, payload) of the world's last ``Waiting`` (docs/sync.md "Hangs")
+        self.world_waiting: tuple[float, bytes] = (0.0, b"")
         #: the world ends the run itself when the formation is complete (docs/sync.md)
         self.auto_stop = True
 
@@ -90,6 +92,10 @@ class Launch:
             keys.alive(self.run, "**"), zenoh.handlers.FifoChannel(4096), history=True)
         self.token = self.session.liveliness().declare_token(keys.alive(self.run, "recorder"))
         self._put_kind = zenoh.SampleKind.PUT
+        # exact key: a ``**`` subscriber alone is hidden from the world's publisher by the
+        # router's rules (see bus_keys); barrier traffic, a sign of life, not recorded
+        self.waiting = self.session.declare_subscriber(
+            keys.waiting(self.run), zenoh.handlers.FifoChannel(64))
         self._block = zenoh.CongestionControl.BLOCK
 
     def ctl(self, cmd: str) -> None:
@@ -105,6 +111,11 @@ class Launch:
                 break
             self.state.liveliness(str(sample.key_expr), sample.kind == self._put_kind)
             n += 1
+        sample = None
+        while (got := self.waiting.try_recv()) is not None:
+            sample = got
+        if sample is not None:
+            self.world_waiting = (time.monotonic(), sample.payload.to_bytes())
         wall_ns = time.time_ns()
         for sub in self.buses:
             n += self._drain_one(sub, limit, wall_ns, skip_known=False)
@@ -121,7 +132,7 @@ class Launch:
             key = str(sample.key_expr)
             if skip_known and (is_bus_key(self.run, self.s.swarm.count, key)
                                or keys.parse_sync(key) is not None
-                               or key == keys.recorded(self.run)):
+                               or key in (keys.recorded(self.run), keys.waiting(self.run))):
                 continue  # already delivered by its specific subscriber, or barrier traffic
             msg = self.recorder.record_sample(key, sample.payload.to_bytes(), wall_ns)
             if msg is not None:
@@ -204,6 +215,8 @@ class Launch:
             self.report_recorded()
             if self._run_over() or self._children_failed(reported_dead):
                 return
+            if self.world_waiting[0] > last_progress_wall:  # waits for busy vehicles
+                last_progress_wall = self.world_waiting[0]
             if now - last_progress_wall > self.args.stall_timeout:
                 self.failure = (f"the world clock did not advance for "
                                 f"{self.args.stall_timeout:g} s (stuck at t={self.state.t:.1f})")
@@ -297,7 +310,18 @@ class Launch:
             err = None
         return format_line(self.state.t, self.progress.rtf(wall, self.state.t),
                            dict(self.state.phase_counts()), err, self.s.swarm.count,
-                           limit=self.state.clock_limit)
+                           limit=self._busy_limit(wall) or self.state.clock_limit)
+
+    def _busy_limit(self, wall: float) -> str:
+        """"busy: vehicle 3, 9" while the world's clock stands for busy vehicles."""
+        at, data = self.world_waiting
+        if wall - at > 2.0 or not data:
+            return ""
+        try:
+            busy = wire.decode(data, wire.Waiting).busy
+        except wire.WireError:
+            return ""
+        return "busy: vehicle " + ", ".join(map(str, busy[:6])) + (" ..." if len(busy) > 6 else "")
 
     def stop_all(self) -> None:
         """Ctl(stop), then SIGTERM agents, world, router; drain what they send on the way."""
@@ -357,7 +381,8 @@ class Launch:
 
     def close_session(self) -> None:
         if self.session is not None:
-            closers = [self.token.undeclare, self.catch_all.undeclare, self.live.undeclare]
+            closers = [self.token.undeclare, self.catch_all.undeclare, self.live.undeclare,
+                       self.waiting.undeclare]
             closers += [b.undeclare for b in self.buses] + [self.session.close]
             for closer in closers:
                 try:

@@ -78,6 +78,12 @@ def recorded(run: str) -> str:
     return f"{prefix(run)}/sync/recorded"
 
 
+def waiting(run: str) -> str:
+    """``shoal/<run>/sync/waiting``: the world's "I wait for busy vehicles" (world ->
+    launcher; barrier traffic, not recorded)."""
+    return f"{prefix(run)}/sync/waiting"
+
+
 def ctl(run: str) -> str:
     """``shoal/<run>/ctl``: launcher -> world control (start, stop, faults)."""
     return f"{prefix(run)}/ctl"

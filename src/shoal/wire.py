@@ -268,6 +268,18 @@ class Busy(_Msg, tag="busy"):
     v: Version = 1
 
 
+class Waiting(_Msg, tag="waiting"):
+    """World -> launcher, at most about once a wall second while the barrier holds state
+    ``step`` (sim time ``t``) back: ``busy`` are the vehicles it waits for that say they
+    are busy (docs/sync.md "Hangs").  The launcher's watchdog (``--stall-timeout``) takes
+    it as a sign of life of a world whose clock stands still.  Not recorded."""
+
+    t: Time
+    step: Seq
+    busy: tuple[Vid, ...] = ()
+    v: Version = 1
+
+
 class Recorded(_Msg, tag="recorded"):
     """Recorder -> world: how many of the world's messages it has recorded (flow control:
     the world never runs more than a window ahead of the record)."""
@@ -276,12 +288,13 @@ class Recorded(_Msg, tag="recorded"):
     v: Version = 1
 
 
-Message = Cmd | Sense | Tx | Rx | Status | Clock | Truth | Event | Ctl | Step | Ack | Busy | Recorded
+Message = (Cmd | Sense | Tx | Rx | Status | Clock | Truth | Event | Ctl | Step | Ack | Busy | Waiting
+           | Recorded)
 
 _encoder = msgspec.msgpack.Encoder()
 _decoders = {
     t: msgspec.msgpack.Decoder(t) for t in (Cmd, Sense, Tx, Rx, Status, Clock, Truth, Event, Ctl, Step, Ack,
-              Busy, Recorded)
+              Busy, Waiting, Recorded)
 }
 _any = msgspec.msgpack.Decoder(Message)
 

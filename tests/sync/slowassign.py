@@ -7,7 +7,7 @@ import time
 
 from shoal.assign import BuiltinAssigner
 
-SLOW_S = 2.5
+SLOW_S = 4.0
 _slept = False
 
 

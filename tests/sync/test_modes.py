@@ -144,16 +144,19 @@ def test_a_hung_vehicle_is_declared_stalled_and_the_swarm_goes_on(tmp_path):
 @pytest.mark.system
 def test_a_slow_vehicle_is_waited_for_and_the_result_stays_exact(tmp_path):
     """A vehicle whose plan takes longer than run.stall_grace_s of wall time (here every
-    vehicle's first assignment sleeps 2.5 s against a 1 s grace) says it is busy and is
+    vehicle's first assignment sleeps 4 s against a 1 s grace) says it is busy and is
     waited for: nothing is stalled and the summary is the in-process one.  Before the
     Busy message the world let go of every vehicle (reef-dense-21 on 2 cores: 17 of 21
-    stalled at the plan, and two runs of one seed differed)."""
+    stalled at the plan, and two runs of one seed differed).  The launcher's watchdog
+    (--stall-timeout, 3 s here) hears the world's Waiting meanwhile and lets it wait
+    (clusters-31 on 2 cores: the plan held the clock for over 30 s)."""
     here = os.path.dirname(__file__)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [here, *filter(None, [os.environ.get("PYTHONPATH")])])}
     sets = ["--set", "strategy.assignment=slowassign:factory",
             "--set", "run.stall_grace_s=1.0"]
     ip = run(tmp_path, "inproc", "paper-blender-6", 1, "--inproc", *sets, env=env)
-    mp = run(tmp_path, "proc", "paper-blender-6", 1, "--rtf", "max", *sets, env=env)
+    mp = run(tmp_path, "proc", "paper-blender-6", 1, "--rtf", "max", "--stall-timeout", "3",
+             *sets, env=env)
     assert mp["world"]["sync"]["stalled"] == []
     assert ip["converged"] and first_difference(comparable(ip), comparable(mp)) is None
