@@ -139,8 +139,9 @@ class Strategy(_S):
     #: that had come meanwhile)
     hb_content: Literal["queued", "sent"] = "sent"
     #: under TDMA (shoal.vehicle.pace.pair_bytes): "one" = a heartbeat and a table fragment
-    #: go as one HBTAB packet (tables cut into fragments that fit beside a heartbeat), so a
-    #: slot carries both a NACK and a table or repair; "apart": one packet each
+    #: go as one HBTAB packet (tables cut into the fewest fragments, evenly, so most fit
+    #: beside a heartbeat), so a slot carries both a NACK and a table or repair; "apart":
+    #: one packet each
     hb_tab: Literal["apart", "one"] = "one"
     #: the settle wait before an unhampered vehicle's ADWCC loops (shoal.vehicle.legclock):
     #: "own" = the near members' longest leg counted from the own plan; "heard" = each near
