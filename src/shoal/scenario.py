@@ -112,7 +112,7 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "outliers": "reject", "scan_motion": "sweep", "rocks": "share",
                      "consensus_stop": "formation", "share_pace": "slot",
                      "commit": "agreed",
-                     "hb_content": "sent", "hb_tab": "one", "settle_wait": "own",
+                     "hb_content": "sent", "hb_tab": "apart", "settle_wait": "own",
                      "transit": "dead-reckoned", "crossing": "priority", "blocked_slot": "stay",
                      "routes": "replan"},
         "noise": {"move": "relative"},

@@ -141,8 +141,9 @@ class Strategy(_S):
     #: under TDMA (shoal.vehicle.pace.pair_bytes): "one" = a heartbeat and a table fragment
     #: go as one HBTAB packet (tables cut into the fewest fragments, evenly, so most fit
     #: beside a heartbeat), so a slot carries both a NACK and a table or repair; "apart":
-    #: one packet each
-    hb_tab: Literal["apart", "one"] = "one"
+    #: one packet each (the default: with "one" paper-blender-6 seed 1 with a kill, a pause
+    #: and a restart ended with the restarted vehicle unplaced, tests/sync/test_modes.py)
+    hb_tab: Literal["apart", "one"] = "apart"
     #: the settle wait before an unhampered vehicle's ADWCC loops (shoal.vehicle.legclock):
     #: "own" = the near members' longest leg counted from the own plan; "heard" = each near
     #: member's leg counted from its plan as its heartbeats say (they carry the plan's

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from shoal.vehicle import acoustic as ac
-from shoal.vehicle import pace
+from shoal.vehicle import hbtab, pace
 from shoal.vehicle.mac import Tdma, make_mac, slot_s
 from shoal.vehicle.radio import DATA, TxQueue
 
@@ -58,10 +58,10 @@ def seal(body: bytes) -> bytes:
 @given(pairs())
 def test_an_hbtab_decodes_to_exactly_its_two_packets(pair):
     hb, frag = pair
-    both = ac.combine(hb, frag)
-    assert len(both) == len(hb) + len(frag) - ac.HBTAB_SAVING
-    got = ac.decode(both)
-    assert isinstance(got, ac.HbTab) and ac.kind_of(both) == "hbtab"
+    both = hbtab.combine(hb, frag)
+    assert len(both) == len(hb) + len(frag) - hbtab.HBTAB_SAVING
+    got = hbtab.decode(both)
+    assert isinstance(got, hbtab.HbTab) and ac.kind_of(both) == "hbtab"
     assert got.hb == ac.decode(hb) and got.frag == ac.decode(frag)
 
 
@@ -72,16 +72,16 @@ def test_a_cut_or_padded_hbtab_is_dropped_as_malformed(pair, data):
     or with a stray byte, fails (re-sealed, so the CRC holds and only the layout is wrong);
     cut between entries it is a shorter fragment (as a TAB cut there would be)."""
     hb, frag = pair
-    body = ac.combine(hb, frag)[:-2]
+    body = hbtab.combine(hb, frag)[:-2]
     cut = data.draw(st.integers(1, len(body) - 1))
     head = len(hb) - 2 + 8  # the heartbeat's body and the fragment's header
     if cut < head or (cut - head) % 6:
         with pytest.raises(ac.PacketError, match="malformed"):
-            ac.decode(seal(body[:cut]))
+            hbtab.decode(seal(body[:cut]))
     else:
-        assert len(ac.decode(seal(body[:cut])).frag.entries) == (cut - head) // 6
+        assert len(hbtab.decode(seal(body[:cut])).frag.entries) == (cut - head) // 6
     with pytest.raises(ac.PacketError, match="malformed"):
-        ac.decode(seal(body + b"\x00"))
+        hbtab.decode(seal(body + b"\x00"))
 
 
 def test_combine_takes_only_a_heartbeat_and_a_fragment_of_one_epoch():
@@ -89,10 +89,10 @@ def test_combine_takes_only_a_heartbeat_and_a_fragment_of_one_epoch():
                                          (False,) * 4))
     f = ac.encode_table((3, 1), 2, [(1, 0.5, 0.5)], 64)[0]
     other = ac.encode_table((3, 2), 2, [(1, 0.5, 0.5)], 64)[0]
-    ac.combine(h, f)
+    hbtab.combine(h, f)
     for a, b in ((h, other), (f, h), (h, h), (f, f)):
         with pytest.raises(ValueError):
-            ac.combine(a, b)
+            hbtab.combine(a, b)
 
 
 @pytest.mark.parametrize("n", [2, 6, 10, 21, 30])
@@ -100,19 +100,19 @@ def test_tables_are_cut_into_the_fewest_fragments_as_even_as_can_be(n):
     """Under hb_tab = "one" a table is as many fragments as with the packets apart (the
     fewest), each but the last of the even share of the entries, and each fits an HBTAB beside an
     age-less heartbeat whenever the even cut is small enough."""
-    sc, _ = make(n, 0, channel={"collisions": "overlap"})
+    sc, _ = make(n, 0, channel={"collisions": "overlap"}, strategy={"hb_tab": "one"})
     apart, _ = make(n, 0, channel={"collisions": "overlap"}, strategy={"hb_tab": "apart"})
     mac, top = make_mac(1, sc), sc.channel.max_packet_bytes
-    room = ac.tab_bytes_beside_hb(top, n)
+    room = hbtab.tab_bytes_beside_hb(top, n)
     for k in range(0, 3 * n):
         ents = [(j, 0.1 * j, -0.1 * j) for j in range(1, k + 1)]
         cut = ac.encode_table((1, 1), 1, ents, pace.frag_bytes(sc, mac, n, k))
         plain = ac.encode_table((1, 1), 1, ents, pace.frag_bytes(apart, mac, n, k))
         assert len(cut) == len(plain) and all(len(f) <= top for f in cut)
         even = -(-max(k, 1) // len(cut))  # entries of each fragment but the last
-        assert all(len(f) == 15 + even * ac.ENTRY_BYTES for f in cut[:-1])
-        if even * ac.ENTRY_BYTES + 15 <= room:
-            assert all(ac.hb_size(n, 0) + len(f) - ac.HBTAB_SAVING <= top for f in cut)
+        assert all(len(f) == 15 + even * hbtab.ENTRY_BYTES for f in cut[:-1])
+        if even * hbtab.ENTRY_BYTES + 15 <= room:
+            assert all(ac.hb_size(n, 0) + len(f) - hbtab.HBTAB_SAVING <= top for f in cut)
     assert pace.frag_bytes(apart, mac, n, 9) == top
     assert pace.pair_bytes(apart, mac) == 0 and pace.pair_bytes(sc, mac) > 0
     plain_sc, _ = make(n, 0)  # no shared medium, no TDMA: no pairing
@@ -136,13 +136,13 @@ def test_a_slot_carries_the_heartbeat_and_the_next_fragment_in_one_packet():
     q.put(heartbeat(10, 4, 1), DATA, "hb",  # 24 bytes with its age buckets, 19 without
           build=lambda lim: heartbeat(10, 4 if lim >= 24 else 0, 1))
     frags = ac.encode_table((1, 1), 1, [(j, 0.1 * j, 0.0) for j in range(2, 13)],
-                            ac.tab_bytes_beside_hb(64, 10))
+                            hbtab.tab_bytes_beside_hb(64, 10))
     for k, f in enumerate(frags):
         q.put(f, DATA, ("tab", 1, k))
     sent = drain(q, 10 * mac.frame)
     kinds = [ac.kind_of(p) for _, p in sent]
     assert kinds[0] == "hbtab" and kinds.count("hbtab") == 1  # one heartbeat queued
-    got = ac.decode(sent[0][1])
+    got = hbtab.decode(sent[0][1])
     assert got.frag == ac.decode(frags[0]) and got.hb.age_bits == 0  # shrunk to fit
     assert sorted(p for _, p in sent[1:]) == sorted(frags[1:])
     assert all(len(p) <= 64 for _, p in sent) and q.paired == 1
@@ -170,8 +170,8 @@ def test_paired_packets_end_inside_the_slot_and_nothing_is_lost(nents, index, at
     sent = drain(q, 40 * mac.frame)
     out = []
     for t, p in sent:
-        pkt = ac.decode(p)
-        out += [pkt.frag] if isinstance(pkt, ac.HbTab) else [pkt] if isinstance(
+        pkt = hbtab.decode(p)
+        out += [pkt.frag] if isinstance(pkt, hbtab.HbTab) else [pkt] if isinstance(
             pkt, ac.TabFragment) else []
         start = ((t - index * mac.slot) // mac.frame) * mac.frame + index * mac.slot
         air = 8 * len(p) / BITRATE
@@ -191,7 +191,7 @@ def run(seed: int, n: int = 6, **strategy):
 def test_one_packet_plans_the_same_set_as_two(seed):
     """hb_tab = "one" on one TDMA medium with 20 % loss: everyone plans one epoch's one set,
     the same set (digest, order, slots) as with the packets apart, and HBTABs were heard."""
-    one, apart = run(seed), run(seed, hb_tab="apart")
+    one, apart = run(seed, hb_tab="one"), run(seed, hb_tab="apart")
     for h in (one, apart):
         assert planned_same_epoch(h), h.phases()
         assert_safe(h)

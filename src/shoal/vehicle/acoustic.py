@@ -26,11 +26,6 @@ Kinds:
   follows: how long ago the sender planned, in ``PLAN_AGE_RES`` s steps, saturated at 255
   (``strategy.settle_wait = "heard"``, shoal.vehicle.legclock); without the flag the packet
   is the older layout, byte for byte.
-* ``HBTAB`` a heartbeat and one table fragment of the same epoch in one packet
-  (``strategy.hb_tab = "one"``, shoal.vehicle.pace): the heartbeat's body as above (its
-  kind byte HBTAB), then the fragment's body after its epoch (origin, version, index,
-  count, neighbour count, entries), one CRC; it decodes to an :class:`HbTab` whose two
-  parts are exactly the heartbeat and the fragment sent alone would decode to.
 * ``EPOCH`` a coordinator's roster for a new epoch: bitmap over ids 1..8*len.
 * ``JOIN`` a vehicle outside the current epoch (late, restarted, excluded) or in conflict
   asks the coordinator for an epoch that includes it; relayed a bounded number of hops.
@@ -47,7 +42,7 @@ from functools import lru_cache
 import numpy as np
 
 VERSION = 1
-TAB, HB, EPOCH, JOIN, HBTAB = 1, 2, 3, 4, 5
+TAB, HB, EPOCH, JOIN, HBTAB = 1, 2, 3, 4, 5  # HBTAB: shoal.vehicle.hbtab decodes it
 KIND_NAMES = {TAB: "tab", HB: "hb", EPOCH: "epoch", JOIN: "join", HBTAB: "hbtab"}
 
 PHASES = ("scan", "share", "plan", "transit", "adwcc", "arrived", "consensus", "rejoin",
@@ -69,9 +64,7 @@ CM = 100.0
 _I16 = 32767
 
 _TAB_HEAD = struct.Struct("<BHHHHBBH")  # kind, en, ec, origin, ver, idx, nfrag, count
-_TAB_TAIL = struct.Struct("<HHBBH")  # origin, ver, idx, nfrag, count (a TAB after its epoch)
 _ENTRY = struct.Struct("<Hhh")
-ENTRY_BYTES = _ENTRY.size
 _HB_HEAD = struct.Struct("<BHHBBIH")  # kind, en, ec, phase, flags, digest, nroster
 _EPOCH_HEAD = struct.Struct("<BHHB")  # kind, en, ec, bitmap bytes
 _JOIN = struct.Struct("<BHHHBBH")  # kind, en, ec, joiner, reason, hops, nonce
@@ -150,15 +143,7 @@ class Join:
     nonce: int
 
 
-@dataclass(frozen=True, slots=True)
-class HbTab:
-    """A heartbeat and a table fragment of its epoch that travelled in one packet."""
-
-    hb: Heartbeat
-    frag: TabFragment
-
-
-Packet = TabFragment | Heartbeat | EpochAnnounce | Join | HbTab
+Packet = TabFragment | Heartbeat | EpochAnnounce | Join
 
 
 # ------------------------------------------------------------------------ helpers
@@ -304,27 +289,6 @@ def encode_heartbeat(hb: Heartbeat) -> bytes:
     return _seal(body)
 
 
-#: bytes an HBTAB saves against its two packets sent apart: the fragment's kind, epoch, CRC
-HBTAB_SAVING = 1 + 4 + _CRC.size
-
-
-def combine(hb: bytes, frag: bytes) -> bytes:
-    """The HBTAB packet of an encoded heartbeat and an encoded table fragment of the same
-    epoch (``len(hb) + len(frag) - HBTAB_SAVING`` bytes); ValueError if they are not."""
-    if len(hb) < _HB_HEAD.size + _CRC.size or len(frag) < _TAB_HEAD.size + _CRC.size \
-            or hb[0] & 0x0F != HB or frag[0] & 0x0F != TAB or hb[1:5] != frag[1:5]:
-        raise ValueError("combine() takes a heartbeat and a fragment of one epoch")
-    return _seal(bytes((_kind(HBTAB),)) + hb[1:-_CRC.size] + frag[5:-_CRC.size])
-
-
-def tab_bytes_beside_hb(max_bytes: int, nroster: int, age_bits: int = 0) -> int:
-    """The largest TAB packet that still fits one HBTAB packet of ``max_bytes`` beside a
-    heartbeat of ``nroster`` members with ``age_bits`` age buckets (0 when not one entry
-    fits)."""
-    room = max_bytes - hb_size(nroster, age_bits) + HBTAB_SAVING
-    return room if entries_per_fragment(room) >= 1 else 0
-
-
 def plan_age_steps(age: float) -> int:
     """The plan-age byte of ``age`` s: whole ``PLAN_AGE_RES`` steps, rounded down (so the
     receiver's ``now - age`` is never before the true plan time), 0 .. 255."""
@@ -379,36 +343,14 @@ def _decode(data: bytes) -> Packet:
 
 
 def _dec_tab(body: bytes) -> TabFragment:
-    _, en, ec = _TAB_HEAD.unpack_from(body)[:3]
-    return _frag((en, ec), body[5:])
-
-
-def _frag(epoch: Epoch, tail: bytes) -> TabFragment:
-    """A TAB's body after its kind and epoch."""
-    origin, ver, idx, nfrag, count = _TAB_TAIL.unpack_from(tail)
-    rest = tail[_TAB_TAIL.size:]
+    _, en, ec, origin, ver, idx, nfrag, count = _TAB_HEAD.unpack_from(body)
+    rest = body[_TAB_HEAD.size:]
     if len(rest) % _ENTRY.size or not 0 <= idx < nfrag or origin == 0:
         raise ValueError("bad table fragment")
     ents = tuple((j, x / CM, y / CM) for j, x, y in _ENTRY.iter_unpack(rest))
     if len(ents) > count:  # id 0 is a rock point (shoal.vehicle.rocks)
         raise ValueError("bad table entries")
-    return TabFragment(epoch, origin, ver, idx, nfrag, count, ents)
-
-
-def _hb_len(body: bytes) -> int:
-    """The length of the heartbeat body at the start of ``body``, by its header."""
-    _, _, _, _, flags, _, n = _HB_HEAD.unpack_from(body)
-    extra = 1 if flags & FLAG_PLAN_AGE else 0
-    return _HB_HEAD.size + 2 * ((n + 7) // 8) + (n * AGE_BITS[(flags >> 1) & 3] + 7) // 8 \
-        + extra
-
-
-def _dec_hbtab(body: bytes) -> HbTab:
-    end = _hb_len(body)
-    if len(body) < end + _TAB_TAIL.size:
-        raise ValueError("bad hbtab")
-    hb = _dec_hb(body[:end])
-    return HbTab(hb, _frag(hb.epoch, body[end:]))
+    return TabFragment((en, ec), origin, ver, idx, nfrag, count, ents)
 
 
 def _dec_hb(body: bytes) -> Heartbeat:
@@ -417,7 +359,8 @@ def _dec_hb(body: bytes) -> Heartbeat:
     rest = body[_HB_HEAD.size:]
     width = AGE_BITS[(flags >> 1) & 3]
     extra = 1 if flags & FLAG_PLAN_AGE else 0
-    if len(body) != _hb_len(body) or phase >= len(PHASES) or flags >> 4:
+    if len(rest) != 2 * nb + (n * width + 7) // 8 + extra or phase >= len(PHASES) \
+            or flags >> 4:
         raise ValueError("bad heartbeat")
     full = (1 << n) - 1
     have_mask, agree_mask = (int.from_bytes(rest[k * nb:(k + 1) * nb], "little") & full
@@ -448,8 +391,7 @@ def _dec_join(body: bytes) -> Join:
     return Join((en, ec), joiner, reason, hops, nonce)
 
 
-_DECODERS = {TAB: _dec_tab, HB: _dec_hb, EPOCH: _dec_epoch, JOIN: _dec_join,
-             HBTAB: _dec_hbtab}
+_DECODERS = {TAB: _dec_tab, HB: _dec_hb, EPOCH: _dec_epoch, JOIN: _dec_join}
 
 
 def kind_of(data: bytes) -> str:

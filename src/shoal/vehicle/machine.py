@@ -35,7 +35,7 @@ from shoal.plugins import PluginError
 from shoal.scenario import Scenario
 
 from . import acoustic as ac
-from . import pace, rocks
+from . import hbtab, pace, rocks
 from .blocked import BlockedSlot
 from .coordination import Epochs
 from .events import Event, Publish, RxBatch, RxEvent, SenseEvent, Start, TimerEvent, Transmit
@@ -52,7 +52,7 @@ from .tables import TableSharing
 STATUS_S = 2.0
 #: counter of a decoded packet's kind, by its type (what ``ac.kind_of`` names its bytes)
 _RX_COUNTER = {ac.TabFragment: "rx_tab", ac.Heartbeat: "rx_hb", ac.EpochAnnounce: "rx_epoch",
-               ac.Join: "rx_join", ac.HbTab: "rx_hbtab"}
+               ac.Join: "rx_join", hbtab.HbTab: "rx_hbtab"}
 
 
 class Vehicle:
@@ -339,14 +339,14 @@ class Vehicle:
             p.counters["rx_drop_address"] += 1
             return
         try:
-            pkt = ac.decode(rx.payload)
+            pkt = hbtab.decode(rx.payload)
         except ac.PacketError as e:
             p.counters[f"rx_drop_{e.reason}"] += 1
             return
         p.counters[_RX_COUNTER[type(pkt)]] += 1  # = f"rx_{ac.kind_of(rx.payload)}"
         self.members.heard(rx.src, p.now)
         self.legs.heard_from(rx.src)
-        if isinstance(pkt, ac.HbTab):  # the fragment, then the heartbeat
+        if isinstance(pkt, hbtab.HbTab):  # the fragment, then the heartbeat
             self._on_tab(pkt.frag)
             self._on_hb(rx.src, pkt.hb)
         elif isinstance(pkt, ac.TabFragment):

@@ -25,6 +25,7 @@ from shoal import policy
 from shoal.scenario import Scenario
 
 from . import acoustic as ac
+from . import hbtab
 from .mac import NoMac, Tdma
 
 #: heartbeats at most one per HB_DUTY medium costs of one under ``share_pace = "duty"`` (a
@@ -70,7 +71,7 @@ def frag_bytes(sc: Scenario, mac: NoMac, nroster: int, nentries: int) -> int:
     per = ac.entries_per_fragment(top)
     nfrag = max(1, -(-nentries // per))
     even = -(-max(nentries, 1) // nfrag)
-    return top - (per - even) * ac.ENTRY_BYTES
+    return top - (per - even) * hbtab.ENTRY_BYTES
 
 
 def hb_gap(sc: Scenario, mac: NoMac, medium_cost: float, guard: float) -> float:

@@ -19,6 +19,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from . import acoustic as ac
+from . import hbtab
 from .mac import NoMac
 from .pace import FILL_LOOKAHEAD, fill_pick
 
@@ -141,7 +142,7 @@ class TxQueue:
         return fresh if fresh is not None and len(fresh) <= limit else None
 
     def _pair(self, it: _Item, now: float) -> tuple[_Item, bytes] | None:
-        """A queued mate for ``it`` and their HBTAB packet (:func:`shoal.vehicle.acoustic.
+        """A queued mate for ``it`` and their HBTAB packet (:func:`shoal.vehicle.hbtab.
         combine`), if the MAC releases it now: for a heartbeat the first of the next
         ``FILL_LOOKAHEAD`` queued table fragments that fits beside it, for a fragment the
         queued heartbeat.  A repair whose ``cancel`` holds is no mate (it is dropped at its
@@ -160,11 +161,11 @@ class TxQueue:
             if m.cancel is not None and m.cancel():
                 continue
             hb_it, fr_it = (it, m) if kind == ac.HB else (m, it)
-            room = self.pair_max - len(fr_it.payload) + ac.HBTAB_SAVING
+            room = self.pair_max - len(fr_it.payload) + hbtab.HBTAB_SAVING
             hb = self._fresh(hb_it, room) or hb_it.payload
             if len(hb) > room or hb[1:5] != fr_it.payload[1:5]:
                 continue
-            out = ac.combine(hb, fr_it.payload)
+            out = hbtab.combine(hb, fr_it.payload)
             if self.mac.release_at(now, self.airtime(len(out))) <= now + 1e-9:
                 return m, out
         return None

@@ -17,7 +17,7 @@ from collections.abc import Callable
 from shoal.scenario import Scenario
 
 from . import acoustic as ac
-from . import pace
+from . import hbtab, pace
 from .port import Port
 from .radio import DATA
 from .share import Sharing
@@ -85,8 +85,8 @@ class TableSharing:
         """A table fragment left the modem (it counts as heard for the repair hold-off)."""
         if self.sharing is not None:
             try:
-                pkt = ac.decode(payload)
-                self._tab_seen[(pkt.frag if isinstance(pkt, ac.HbTab) else pkt).origin] = \
+                pkt = hbtab.decode(payload)
+                self._tab_seen[(pkt.frag if isinstance(pkt, hbtab.HbTab) else pkt).origin] = \
                     self.p.now
             except ac.PacketError:
                 pass
