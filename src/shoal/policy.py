@@ -114,6 +114,8 @@ class Policies:
     formation_stop: bool  # consensus_stop = "formation": a stopped baseline vehicle holds
     slot_pace: bool  # share_pace = "slot": under TDMA a heartbeat may go in every own slot
     commit_complete: bool  # commit = "complete": plan once every table is held
+    #: early_abandon = "return": an early plan's epoch ended unagreed: back to the scan spot
+    early_return: bool
     settle_heard: bool  # settle_wait = "heard" | "done": the near members' plans as heard
     settle_done: bool  # settle_wait = "done": loops among the members past their legs
     closed_transit: bool  # transit = "closed": settled members seen on the leg correct it
@@ -139,6 +141,7 @@ def of(sc) -> Policies:
             around_rocks=st.rocks == "share",
             formation_stop=st.consensus_stop == "formation",
             slot_pace=st.share_pace == "slot", commit_complete=st.commit == "complete",
+            early_return=st.early_abandon == "return",
             settle_heard=st.settle_wait != "own", settle_done=st.settle_wait == "done",
             closed_transit=st.transit == "closed",
             crossing_priority=st.crossing == "priority",

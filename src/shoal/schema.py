@@ -133,6 +133,12 @@ class Strategy(_S):
     #: reef-dense-21 did not converge (members that planned early were unplaced - outside
     #: the planned component of the perception graph - and the epoch ended with 16 of 21)
     commit: Literal["agreed", "complete"] = "agreed"
+    #: a vehicle that moved on a plan made before it saw its epoch's agreement (commit =
+    #: "complete") when that epoch ends before it sees it: "return" = back along its moves to
+    #: where it scanned, then the rescan (the next epoch scans from where the agreed gate
+    #: would have left the swarm); "stay" = rescan where it is (before; the paper never
+    #: plans early).  shoal.vehicle.retrace, docs/performance.md "#16"
+    early_abandon: Literal["stay", "return"] = "return"
     #: the settle wait before an unhampered vehicle's ADWCC loops (shoal.vehicle.legclock):
     #: "own" = the near members' longest leg counted from the own plan; "heard" = each near
     #: member's leg counted from its plan as its heartbeats say (they carry the plan's

@@ -82,7 +82,7 @@ def test_bad_toml_is_a_scenario_error():
 # ------------------------------------------------------------------ profiles (#15)
 SWITCHES = ("beta", "hampered", "loop_scan", "step", "stop_rule", "settle", "outliers",
             "scan_motion", "rocks", "consensus_stop", "share_pace", "commit",
-            "settle_wait", "transit", "routes",
+            "settle_wait", "early_abandon", "transit", "routes",
             "crossing", "blocked_slot")
 
 

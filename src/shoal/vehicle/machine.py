@@ -261,6 +261,8 @@ class Vehicle:
         if self.plan is not None:
             if pace.watch_conflict(self.sc) and sh.conflict():
                 self.epochs.conflict()  # committed before the agreement: still counts
+            if self.nav.undo is not None and sh.agreed():
+                self.nav.undo = None  # the epoch held: no way back (retrace.py)
             return
         if sh.conflict():
             self.epochs.conflict()
@@ -280,6 +282,7 @@ class Vehicle:
             p.set_phase("lost")
             return
         self.nav.take(plan)
+        self.nav.undo = plan if pace.undo_early(self.sc, sh) else None
         self._planned_at = p.now
         p.counters["plans"] += 1
         self.beats.soon()

@@ -21,6 +21,7 @@ from .loop import control_loop
 from .motion import MotionContext
 from .planning import Algorithms, EpochPlan
 from .port import Port
+from .retrace import Trail, go_back
 from .scan import ScanResult, scan
 
 
@@ -35,6 +36,10 @@ class Navigation:
         self.outcome: str | None = None
         self.compass = 0.0
         self._odo = np.zeros(2)
+        self.trail = Trail()  # where the moves since the last scan began (retrace.py)
+        #: a plan made before this vehicle saw its epoch's agreement and not agreed since:
+        #: the next rescan first goes back to the scan spot (strategy.early_abandon)
+        self.undo: EpochPlan | None = None
 
     def timers(self) -> dict:
         return {"cmd": lambda: self.driver.on_deadline(self.p.now)}
@@ -55,10 +60,19 @@ class Navigation:
         self.outcome = None
 
     def rescan(self, ids, done: Callable[[ScanResult], None]) -> None:
-        """A new epoch: odometry from here, and a 360-degree scan."""
+        """A new epoch: odometry from here, and a 360-degree scan - after the way back to
+        the last scan spot if :attr:`undo` holds a plan (:mod:`.retrace`)."""
+        back, self.undo = self.undo, None
+        self.driver.run(self._rescan(ids, back), self._keeping("last_scan", done), self.p.now)
+
+    def _rescan(self, ids, back: EpochPlan | None):
+        if back is not None and self.trail.points:
+            ctx = self._context(back)
+            moves = yield from go_back(self.trail, self._odometry, ctx.watch)
+            self.p.counters["retrace_moves"] += moves
+        self.trail.clear()
         self.zero_odometry()
-        self.driver.run(scan(self.p.vid, set(ids), self.compass), self._keeping("last_scan", done),
-                        self.p.now)
+        return (yield from scan(self.p.vid, set(ids), self.compass))
 
     def _keeping(self, attr: str, done: Callable):
         """``done`` of a procedure, keeping its result in ``self.<attr>`` first."""
@@ -75,7 +89,8 @@ class Navigation:
         """Run the plan's mission (or only its controller ``loop`` from here)."""
         self.ctx = self._context(self.plan)
         proc = mission(self.ctx) if loop is None else control_loop(self.ctx, loop)
-        self.driver.run(proc, self._keeping("outcome", done), self.p.now)
+        self.driver.run(self.trail.track(proc, self._odometry), self._keeping("outcome", done),
+                        self.p.now)
 
     def zero_odometry(self) -> None:
         self._odo[:] = 0.0

@@ -115,3 +115,10 @@ def watch_conflict(sc: Scenario) -> bool:
     """Whether a committed vehicle still checks its epoch's digests for a conflict (only
     when it may have committed before the agreement, ``strategy.commit = "complete"``)."""
     return policy.of(sc).commit_complete
+
+
+def undo_early(sc: Scenario, sharing) -> bool:
+    """Whether a plan made now is to be undone if its epoch ends before this vehicle sees
+    the agreement (``strategy.early_abandon = "return"``, :mod:`shoal.vehicle.retrace`):
+    the switch is on and the plan is made before the agreement."""
+    return policy.of(sc).early_return and not sharing.agreed()
