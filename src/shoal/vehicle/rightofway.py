@@ -290,16 +290,32 @@ def start_base(ctx, turn: Turn, t0: float) -> float:
     other; with ``strategy.commit = "complete"`` the plans spread over the sharing tail,
     and a delay counted from the own plan alone let a later-planning member ranked first
     meet the waiting one (tests/vehicle/test_swarm.py's lost-peer case, seed 3).  Bounded:
-    :func:`before_leg` waits at most ``lost_after_s`` past the own bound."""
+    :func:`before_leg` waits at most ``lost_after_s`` past the own bound.
+
+    Only when the plans may spread (``commit = "complete"``, :func:`spread`): under
+    ``"agreed"`` every member plans within a frame of the others (the schedule's
+    ``SKEW_S`` is the model there), and a heard plan time without its age (``settle_wait =
+    "own"``) is the time the heartbeat was *received*, so counting from it added a wait of
+    up to one heartbeat period for nothing."""
     peers = getattr(ctx, "peers", None)
-    if peers is None or not turn.after:
+    if peers is None or not turn.after or not spread(ctx):
         return t0
     return max(t0, peers.latest_plan(turn.after, t0))
 
 
+def spread(ctx) -> bool:
+    """Whether the members' plans may spread over the sharing tail (``strategy.commit =
+    "complete"``): then the right-of-way waits count from the heard plans (:func:`start_base`,
+    :func:`afters`)."""
+    return policy.of(ctx.sc).commit_complete
+
+
 def afters(ctx) -> dict[int, tuple[int, ...]]:
     """Each member's :attr:`Turn.after` (whose plans its wait counts from); empty without
-    the switch."""
+    the switch, or when the plans do not spread (:func:`spread`: each wait then counts from
+    its own plan, as :func:`start_base`)."""
+    if not spread(ctx):
+        return {}
     return {j: t.after for j, t in schedule_of(ctx).items()}
 
 
