@@ -96,9 +96,14 @@ def may_commit(sc: Scenario, sharing, single_hop: bool = True) -> bool:
     plans the same.  Two sets differ only when an origin produced two versions (a restart
     within the epoch): the digests then differ, :func:`watch_conflict` sees it after the
     commit too and the coordinator opens a new epoch, which stops every vehicle, rescans and
-    replans - the same recovery as before the commit, begun later and from where the
-    vehicles got to.  What it saves is the wait for the announcements (on one shared TDMA
-    medium 2-5 frames, 25-60 s at N = 10).
+    replans - the same recovery as before the commit, begun later.  An epoch may also end
+    before the agreement for other reasons (a member declared lost, a joiner); a vehicle
+    that moved on its early plan then goes back to where it scanned before the rescan
+    (``strategy.early_abandon = "return"``, :mod:`shoal.vehicle.retrace`): rescanning from
+    where it got to broke Assumption 1 on the shipped reef-dense-21 (the only edge between
+    five members and the rest was lost, the next plan left them unplaced).  What it saves
+    is the wait for the announcements (on one shared TDMA medium 2-5 frames, 25-60 s at
+    N = 10).
 
     Only where every member is in acoustic range (``single_hop``: this vehicle heard each
     of them directly in this epoch, :meth:`shoal.vehicle.legclock.LegClock.single_hop`);
