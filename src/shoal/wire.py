@@ -254,6 +254,32 @@ class Ack(_Msg, tag="ack"):
     v: Version = 1
 
 
+class Busy(_Msg, tag="busy"):
+    """Vehicle ``src`` -> world, about once a wall second from a thread beside the one
+    that drives the vehicle: "my process runs"; ``handled`` is the last step it
+    acknowledged, ``working`` the step it is handling now (0: none, it waits for input).
+
+    The world reads it only to tell a slow vehicle from a hung one (docs/sync.md "Hangs"):
+    it changes no sim-time quantity and is not recorded."""
+
+    src: Vid
+    handled: Seq
+    working: Seq = 0
+    v: Version = 1
+
+
+class Waiting(_Msg, tag="waiting"):
+    """World -> launcher, at most about once a wall second while the barrier holds state
+    ``step`` (sim time ``t``) back: ``busy`` are the vehicles it waits for that say they
+    are busy (docs/sync.md "Hangs").  The launcher's watchdog (``--stall-timeout``) takes
+    it as a sign of life of a world whose clock stands still.  Not recorded."""
+
+    t: Time
+    step: Seq
+    busy: tuple[Vid, ...] = ()
+    v: Version = 1
+
+
 class Recorded(_Msg, tag="recorded"):
     """Recorder -> world: how many of the world's messages it has recorded (flow control:
     the world never runs more than a window ahead of the record)."""
@@ -262,12 +288,13 @@ class Recorded(_Msg, tag="recorded"):
     v: Version = 1
 
 
-Message = Cmd | Sense | Tx | Rx | Status | Clock | Truth | Event | Ctl | Step | Ack | Recorded
+Message = (Cmd | Sense | Tx | Rx | Status | Clock | Truth | Event | Ctl | Step | Ack | Busy | Waiting
+           | Recorded)
 
 _encoder = msgspec.msgpack.Encoder()
 _decoders = {
     t: msgspec.msgpack.Decoder(t) for t in (Cmd, Sense, Tx, Rx, Status, Clock, Truth, Event, Ctl, Step, Ack,
-              Recorded)
+              Busy, Waiting, Recorded)
 }
 _any = msgspec.msgpack.Decoder(Message)
 
