@@ -62,14 +62,16 @@ class Navigation:
     def rescan(self, ids, done: Callable[[ScanResult], None]) -> None:
         """A new epoch: odometry from here, and a 360-degree scan - after the way back to
         the last scan spot if :attr:`undo` holds a plan (:mod:`.retrace`)."""
-        back, self.undo = self.undo, None
-        self.driver.run(self._rescan(ids, back), self._keeping("last_scan", done), self.p.now)
+        self.driver.run(self._rescan(ids), self._keeping("last_scan", done), self.p.now)
 
-    def _rescan(self, ids, back: EpochPlan | None):
-        if back is not None and self.trail.points:
-            ctx = self._context(back)
+    def _rescan(self, ids):
+        """(A way back cut short by yet another epoch is taken up again by the next rescan:
+        the trail and the odometry are kept until it is over.)"""
+        if self.undo is not None and self.trail.points:
+            ctx = self._context(self.undo)
             moves = yield from go_back(self.trail, self._odometry, ctx.watch)
             self.p.counters["retrace_moves"] += moves
+        self.undo = None
         self.trail.clear()
         self.zero_odometry()
         return (yield from scan(self.p.vid, set(ids), self.compass))
