@@ -129,10 +129,11 @@ class Strategy(_S):
     #: announcements go on while moving; a conflict still opens a new epoch).  "complete"
     #: spreads the plans over the sharing tail: safe with settle_wait = "heard" only (with
     #: "own" swarm-21 settled on neighbours not yet moved, 36-76 % distance errors;
-    #: docs/performance.md "#16").  "agreed" is the default: with "complete" the shipped
-    #: reef-dense-21 did not converge (members that planned early were unplaced - outside
-    #: the planned component of the perception graph - and the epoch ended with 16 of 21)
-    commit: Literal["agreed", "complete"] = "agreed"
+    #: docs/performance.md "#16").  An epoch that ends before the agreement after early
+    #: plans needs early_abandon = "return" (without it the shipped reef-dense-21 did not
+    #: converge: an early mover broke the camera graph the next epoch scanned, and five
+    #: members were left unplaced)
+    commit: Literal["agreed", "complete"] = "complete"
     #: a vehicle that moved on a plan made before it saw its epoch's agreement (commit =
     #: "complete") when that epoch ends before it sees it: "return" = back along its moves to
     #: where it scanned, then the rescan (the next epoch scans from where the agreed gate
@@ -145,7 +146,7 @@ class Strategy(_S):
     #: age), over for a member heard past its leg; "done" = as "heard", or once
     #: SETTLE_QUORUM near members are heard past their legs, and the loops then count only
     #: the members heard past their legs (docs/performance.md "#16")
-    settle_wait: Literal["own", "heard", "done"] = "own"
+    settle_wait: Literal["own", "heard", "done"] = "heard"
     #: a leg: "dead-reckoned" = the planned vector by odometry (Strategy 1 (1)); "closed" =
     #: members heard past their legs and seen on the way correct the end of the leg by one
     #: short move (shoal.vehicle.closedloop, docs/performance.md "#16")
