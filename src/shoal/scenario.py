@@ -111,7 +111,7 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "step": "estimate", "stop_rule": "mean", "settle": "adwcc",
                      "outliers": "reject", "scan_motion": "sweep", "rocks": "share",
                      "consensus_stop": "formation", "share_pace": "slot",
-                     "commit": "complete", "settle_wait": "heard", "early_abandon": "return",
+                     "commit": "agreed", "settle_wait": "own", "early_abandon": "return",
                      "transit": "dead-reckoned", "crossing": "priority", "blocked_slot": "stay",
                      "routes": "replan"},
         "noise": {"move": "relative"},

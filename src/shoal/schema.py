@@ -132,8 +132,10 @@ class Strategy(_S):
     #: docs/performance.md "#16").  An epoch that ends before the agreement after early
     #: plans needs early_abandon = "return" (without it the shipped reef-dense-21 did not
     #: converge: an early mover broke the camera graph the next epoch scanned, and five
-    #: members were left unplaced)
-    commit: Literal["agreed", "complete"] = "complete"
+    #: members were left unplaced).  "agreed" stays the default: with "complete" + "heard"
+    #: the clutter bench had a few more pairs out of bounds and two other hull contacts
+    #: (docs/performance.md "#16, Third round")
+    commit: Literal["agreed", "complete"] = "agreed"
     #: a vehicle that moved on a plan made before it saw its epoch's agreement (commit =
     #: "complete") when that epoch ends before it sees it: "return" = back along its moves to
     #: where it scanned, then the rescan (the next epoch scans from where the agreed gate
@@ -146,7 +148,7 @@ class Strategy(_S):
     #: age), over for a member heard past its leg; "done" = as "heard", or once
     #: SETTLE_QUORUM near members are heard past their legs, and the loops then count only
     #: the members heard past their legs (docs/performance.md "#16")
-    settle_wait: Literal["own", "heard", "done"] = "heard"
+    settle_wait: Literal["own", "heard", "done"] = "own"
     #: a leg: "dead-reckoned" = the planned vector by odometry (Strategy 1 (1)); "closed" =
     #: members heard past their legs and seen on the way correct the end of the leg by one
     #: short move (shoal.vehicle.closedloop, docs/performance.md "#16")

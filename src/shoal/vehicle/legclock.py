@@ -15,7 +15,7 @@ loop among neighbours still on their way settles on where they were).  Two readi
   fewer) are heard past their legs; the loops then count only members heard past their
   legs (:func:`only_done`), so an early vehicle settles among those already there and a
   late one settles on them when it comes, instead of everyone near it waiting for it.
-* ``"heard"`` (profile ``shoal``, with ``commit = "complete"``): the same bound per member, counted from *that member's*
+* ``"heard"`` (opt-in, with ``commit = "complete"``): the same bound per member, counted from *that member's*
   plan as its heartbeats tell it (a committed heartbeat carries how long ago its sender
   planned, ``acoustic.FLAG_PLAN_AGE``; the estimate ``now - age`` is never before the true
   plan), and over at once for a member heard in phase ``adwcc`` or ``arrived`` (its leg is

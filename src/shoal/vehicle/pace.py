@@ -79,9 +79,10 @@ def fill_pick(heap: list, live: dict, now: float, mac: NoMac, airtime) -> object
 def may_commit(sc: Scenario, sharing, single_hop: bool = True) -> bool:
     """The gate to planning (``strategy.commit``): ``"agreed"`` (profile ``paper``) =
     :meth:`shoal.vehicle.share.Sharing.agreed`, every table held and every member known to
-    have announced the same digest; ``"complete"`` (profile ``shoal``, with
-    ``early_abandon = "return"``: without it reef-dense-21 did not converge, docs/performance.md
-    "#16, Third round") = every table held.
+    have announced the same digest; ``"complete"`` (opt-in, with ``early_abandon =
+    "return"``: without it reef-dense-21 did not converge; not the default: on the clutter
+    bench a few more pairs out of bounds, docs/performance.md "#16, Third round") = every
+    table held.
     The plans then spread over the sharing tail (swarm-21: 80-260 s after the scan); with
     a settle wait counted from the vehicle's own plan (``settle_wait = "own"``) early
     vehicles settled on neighbours that had not moved yet (swarm-21 seeds 1-3: 36-76 %
