@@ -171,3 +171,29 @@ def test_with_stay_the_blocked_slot_stays_a_hole():
     _, h, first, _ = blocked_run("stay", 3)
     assert len({p.epoch for _, p in h.plans}) == 1
     assert any(h.vehicles[v].ctx.slot_blocked for v in h.ids)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_delays_tested_at_once_answer_as_each_delay_alone(seed):
+    """_Sched.blocked (every start delay against one leg in one array) is an optimisation
+    of _Sched.meet (one delay): on random legs, side steps, corners and delays they agree
+    for every delay - the schedule, and so every run, is the same."""
+    rng = np.random.default_rng(seed)
+    s = row._Sched(scen(2, seed), {})
+    for _ in range(12):
+        way_a = [tuple(rng.uniform(-6, 6, 2)) for _ in range(rng.integers(2, 4))]
+        way_b = [tuple(rng.uniform(-6, 6, 2)) for _ in range(rng.integers(2, 4))]
+        # a hold is the arc length of a side-step point: the end of the first segment
+        hold = float(rng.choice([0.0, math.dist(way_a[0], way_a[1])]))
+        a = s.leg(way_a, hold, 0.0)
+        b = s.leg(way_b, float(rng.choice([0.0, math.dist(way_b[0], way_b[1])])),
+                  float(rng.integers(0, 30)))
+        sat = s.close(a, b)
+        waits = np.asarray(row.DELAYS[: int(rng.integers(1, len(row.DELAYS)))], dtype=float)
+        one = [s.meet(row._Leg(a.pts, a.s, hold, float(w), a.corners), b, sat) for w in waits]
+        assert s.blocked(a, waits, b, sat).tolist() == one
+    # and the case mix is not degenerate: a crossing pair meets at delay 0, not at 90 s
+    a = s.leg([(-4.0, 0.0), (4.0, 0.0)])
+    b = s.leg([(0.0, -4.0), (0.0, 4.0)])
+    got = s.blocked(a, np.array([0.0, 90.0]), b, s.close(a, b)).tolist()
+    assert got == [True, False]

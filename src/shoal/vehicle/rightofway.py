@@ -81,20 +81,24 @@ class _Leg:
     wait: float
     corners: int
 
-    def window(self, t: np.ndarray, v: float, turn: float) -> tuple[np.ndarray, np.ndarray]:
-        """Least and most arc length reached at times ``t`` (module doc, 2.)."""
+    def window(self, t: np.ndarray, v: float, turn: float, wait=None
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Least and most arc length reached at times ``t`` (module doc, 2.), for start
+        delay ``wait`` (default: the leg's own; an array broadcasts against ``t``)."""
+        wait = self.wait if wait is None else wait
         end, lo_v = self.s[-1], SLOW * v
         hi = np.minimum(v * (t + SKEW_S), self.hold)
         lo = np.clip(lo_v * (t - SKEW_S - turn), 0.0, self.hold)
-        after = t + SKEW_S >= self.wait
-        hi = np.where(after, np.minimum(end, self.hold + v * np.maximum(t + SKEW_S - self.wait, 0)),
+        after = t + SKEW_S >= wait
+        hi = np.where(after, np.minimum(end, self.hold + v * np.maximum(t + SKEW_S - wait, 0)),
                       hi)
-        late = t - SKEW_S - self.wait - turn * (self.corners + 1)
+        late = t - SKEW_S - wait - turn * (self.corners + 1)
         lo = np.where(late > 0, np.minimum(end, self.hold + lo_v * np.maximum(late, 0)), lo)
         return lo, hi
 
-    def done_by(self, v: float, turn: float) -> float:
-        return self.wait + SKEW_S + turn * (self.corners + 1) + (self.s[-1] - self.hold) / (SLOW * v)
+    def done_by(self, v: float, turn: float, wait=None) -> float:
+        wait = self.wait if wait is None else wait
+        return wait + SKEW_S + turn * (self.corners + 1) + (self.s[-1] - self.hold) / (SLOW * v)
 
 
 def _sampled(way: Sequence) -> tuple[np.ndarray, np.ndarray]:
@@ -129,6 +133,7 @@ class _Sched:
         return np.pad(near.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
 
     def meet(self, a: _Leg, b: _Leg, sat: np.ndarray) -> bool:
+        """Whether ``a`` and ``b`` meet (module doc, 2.); the reference of :meth:`blocked`."""
         t_end = max(a.done_by(self.v, self.turn), b.done_by(self.v, self.turn)) + STEP_S
         t = np.arange(0.0, t_end, STEP_S)
         ia = [np.searchsorted(a.s, x, side=sd) for x, sd in zip(a.window(t, self.v, self.turn),
@@ -139,6 +144,24 @@ class _Sched:
         b0, b1 = ib[0], np.maximum(ib[1], ib[0] + 1)
         hits = sat[a1, b1] - sat[a0, b1] - sat[a1, b0] + sat[a0, b0]
         return bool(np.any(hits > 0))
+
+    def blocked(self, a: _Leg, waits: np.ndarray, b: _Leg, sat: np.ndarray) -> np.ndarray:
+        """:meth:`meet` of ``a`` with each start delay of ``waits`` against ``b``, at once:
+        the same time samples (``t < t_end`` of each delay) and the same arithmetic
+        element by element, so the same answers (tests/vehicle/test_rightofway.py checks
+        it against :meth:`meet`).  The schedule's CPU at 31 members was ~8 s a vehicle."""
+        t_end = np.maximum(a.done_by(self.v, self.turn, waits), b.done_by(self.v, self.turn)) \
+            + STEP_S
+        t = np.arange(0.0, float(t_end.max()), STEP_S)
+        b0, b1 = (np.searchsorted(b.s, x, side=sd) for x, sd in
+                  zip(b.window(t, self.v, self.turn), ("left", "right"), strict=True))
+        b1 = np.maximum(b1, b0 + 1)
+        a0, a1 = (np.searchsorted(a.s, x, side=sd) for x, sd in
+                  zip(a.window(t[None, :], self.v, self.turn, waits[:, None]),
+                      ("left", "right"), strict=True))
+        a1 = np.maximum(a1, a0 + 1)
+        hits = sat[a1, b1] - sat[a0, b1] - sat[a1, b0] + sat[a0, b0]
+        return np.any((hits > 0) & (t[None, :] < t_end[:, None]), axis=1)
 
 
 def order(plan, ways: Mapping[int, list], sep: float) -> list[int]:
@@ -181,12 +204,22 @@ def _first_clear(s: _Sched, way: list, near: list[_Leg]):
     """(side-step point, leg) of the first option that meets no leg of ``near``, or None."""
     for via, path, hold, waits in _options(s, way):
         base = s.leg(path, hold, 0.0)
-        sats = [s.close(base, p) for p in near]  # the geometry: the same for every wait
-        for w in waits:
-            cand = _Leg(base.pts, base.s, hold, w, base.corners)
-            if not any(s.meet(cand, p, sat) for p, sat in zip(near, sats, strict=True)):
-                return via, cand
+        sats = [s.close(base, p) for p in near]  # the geometry: the same for every delay
+        for lo, hi in _CHUNKS:  # the delays in growing chunks: most legs need none
+            w = np.asarray(waits[lo:hi], dtype=float)
+            open_ = np.ones(len(w), bool)  # delays not yet seen to meet a leg of ``near``
+            for p, sat in zip(near, sats, strict=True):
+                open_[open_] = ~s.blocked(base, w[open_], p, sat)
+                if not open_.any():
+                    break
+            if open_.any():
+                return via, _Leg(base.pts, base.s, hold, float(w[np.argmax(open_)]),
+                                 base.corners)
     return None
+
+
+#: the slices of the delays tried together by :func:`_first_clear`
+_CHUNKS = ((0, 1), (1, 8), (8, 32), (32, len(DELAYS)))
 
 
 def schedule(plan, sc, clearance: float) -> dict[int, Turn]:
