@@ -121,6 +121,8 @@ class Policies:
     replan_blocked: bool  # blocked_slot = "replan": report a blocked slot, new epoch
     #: routes = "replan": a transit stopped on its route goes round and re-plans the route
     replan_routes: bool
+    #: unreachable = "stop": ESCAPE_BUDGET escapes without a new best error end the loops
+    stop_unreachable: bool
 
 
 _cache: dict = {}
@@ -143,7 +145,8 @@ def of(sc) -> Policies:
             closed_transit=st.transit == "closed",
             crossing_priority=st.crossing == "priority",
             replan_blocked=st.blocked_slot == "replan",
-            replan_routes=st.routes == "replan")
+            replan_routes=st.routes == "replan",
+            stop_unreachable=st.unreachable == "stop")
         if len(_cache) > 64:
             _cache.clear()
     return hit

@@ -113,7 +113,7 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "consensus_stop": "formation", "share_pace": "slot",
                      "commit": "agreed", "settle_wait": "own",
                      "transit": "dead-reckoned", "crossing": "priority", "blocked_slot": "stay",
-                     "routes": "replan"},
+                     "routes": "replan", "unreachable": "stop"},
         "noise": {"move": "relative"},
     },
     "paper": {
@@ -123,7 +123,7 @@ PROFILES: dict[str, dict[str, dict[str, str]]] = {
                      "consensus_stop": "formation", "share_pace": "duty",
                      "commit": "agreed", "settle_wait": "own",
                      "transit": "dead-reckoned", "crossing": "give_way", "blocked_slot": "stay",
-                     "routes": "once"},
+                     "routes": "once", "unreachable": "loop"},
         "noise": {"move": "paper"},
     },
 }

@@ -158,6 +158,11 @@ class Strategy(_S):
     #: there; "once" = hand over to the detour towards the slot, the route dropped (the
     #: rule of #14, which on a grid of rocks led straight into the rocks the route avoided)
     routes: Literal["replan", "once"] = "replan"
+    #: a loop that keeps escaping without getting nearer (shoal.vehicle.loop): "stop" =
+    #: after ESCAPE_BUDGET escapes with no new best error it stops where it is and calls
+    #: the slot unreachable (as a blocked slot); "loop": it goes on to max_loops (before;
+    #: grid-21 seed 4 looped 115 times, 29 escapes, to the end of the run)
+    unreachable: Literal["loop", "stop"] = "stop"
 
 
 class Run(_S):

@@ -20,7 +20,7 @@ from shoal.ids import vehicle_ids
 from shoal.scenario import eps_tr
 
 from .detour import escape
-from .estimate import STUCK_LOOPS, Fixes, Progress, blocked_slot, free_goal, inliers
+from .estimate import STUCK_GAIN, STUCK_LOOPS, Fixes, Progress, blocked_slot, free_goal, inliers
 from .legclock import only_done
 from .motion import (
     CORRIDOR_MARGIN_M,
@@ -58,6 +58,12 @@ class _Loop:
     cut: bool = False  # the last move, aimed at a free goal, was cut short
     prog: Progress = field(default=None)
     fixes: Fixes = field(default_factory=Fixes)
+    best: float = math.inf  # the least error of this run of loops (escapes included)
+    escapes: int = 0  # escapes since it was last beaten by STUCK_GAIN
+
+
+#: escapes in a row without a new best error after which ``unreachable = "stop"`` stops
+ESCAPE_BUDGET = 6
 
 
 def _start(ctx: MotionContext, phase: str) -> _Loop:
@@ -88,9 +94,13 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
         step, err, blocked, done = _aim(ctx, lp, u, points, obst)
         if done:
             return done
+        if err < STUCK_GAIN * lp.best:
+            lp.best, lp.escapes = err, 0
         verdict = _verdict(ctx, lp, step, err, blocked, obst)
         if verdict == "arrived":
             return verdict
+        if verdict == "escape" and _unreachable(ctx, lp, err):
+            return "arrived"
         if verdict == "escape":
             goal = step / max(np.hypot(*step), 1e-9) * max(err, float(np.hypot(*step)))
             yield from escape(ctx, points, goal)
@@ -102,6 +112,23 @@ def control_loop(ctx: MotionContext, phase: str) -> Proc:
     ctx.gave_up = True
     ctx.log.append(f"gave up after {ctx.loops} loops")
     return "gave_up"
+
+
+def _unreachable(ctx: MotionContext, lp: _Loop, err: float) -> bool:
+    """``strategy.unreachable = "stop"``: the loop is about to escape for the
+    ``ESCAPE_BUDGET``-th time since its error last fell below ``STUCK_GAIN`` x its best.
+    Escaping cannot help (the slot lies where the rocks and the parked hulls leave no way
+    in); it stops where it is and calls the slot unreachable - as a blocked slot, so
+    ``blocked_slot = "replan"`` reports it.  A deviation (Alg. 2 loops until the error is
+    below eps_tr); it bounds the loops by progress, where ``max_loops`` bounds them by
+    count only (200 loops of ~15 s, longer than a run)."""
+    lp.escapes += 1
+    if not lp.pol.stop_unreachable or lp.escapes < ESCAPE_BUDGET:
+        return False
+    ctx.slot_blocked = True
+    ctx.log.append(f"loop {ctx.loops}: {lp.escapes} escapes, no nearer than {lp.best:.2f} m: "
+                   f"slot unreachable, stop at {err:.2f} m")
+    return True
 
 
 def _sense(ctx: MotionContext, lp: _Loop):
