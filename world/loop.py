@@ -18,15 +18,14 @@ from shoal import formation, keys, wire
 from shoal import scenario as sc
 from shoal.world import barrier
 from shoal.world.pacing import Limits, Pacer
+from shoal.world.stalls import StallWatch
 from shoal.world.tally import Tally
 
 #: world messages the recorder may be behind before the world waits for it
 RECORD_WINDOW = 50_000
-#: wall seconds between two ``Waiting`` messages while the barrier holds the clock
-WAITING_EVERY_S = 1.0
 
 
-class Loop:
+class Loop(StallWatch):
     """Drives one World over one Bus (``world/process.py``) through the sim-time barrier
     (world/barrier.py), until ``stop`` (a StopFlag) is set; keeps the adapter's own counters
     for world.json."""
@@ -52,7 +51,6 @@ class Loop:
         self.recorded: int | None = None  # world messages the recorder has (None: none)
         self.started = self.stopped = False
         self.stop_reason = ""
-        self._told_waiting = -1e9  # wall time of the last Waiting
 
     # -- inbound
     def handle_controls(self) -> None:
@@ -272,44 +270,6 @@ class Loop:
     def recorder_behind(self) -> bool:
         return self.recorded is not None and \
             self.bus.published - self.recorded > RECORD_WINDOW
-
-    def check_stalls(self, who: list[int], waited: float) -> None:
-        """A vehicle that keeps the world waiting is declared stalled (shown, counted, no
-        longer waited for) when it has been *silent* - no Ack and no Busy - for
-        ``run.stall_grace_s`` of wall time, or has kept the world waiting for one answer
-        for ``run.busy_limit_s`` while saying it is busy (a loop that never ends)."""
-        run = self.scenario.run
-        for vid in who:
-            p = self.barrier.peers[vid]
-            why = p.overdue(waited, run.stall_grace_s, run.busy_limit_s)
-            if why is not None:
-                self.barrier.set_state(vid, barrier.STALLED)
-                self._stalled(vid, p.waited, why)
-        for p in self.barrier.peers.values():
-            if p.vid not in who:
-                p.heard()
-
-    def tell_waiting(self, who: list[int]) -> None:
-        """At most once a wall second while the clock stands: which of the vehicles it
-        waits for say they are busy (the launcher's watchdog reads it, docs/sync.md)."""
-        now = self.clock()
-        if now - self._told_waiting < WAITING_EVERY_S:
-            return
-        self._told_waiting = now
-        peers = self.barrier.peers
-        busy = tuple(v for v in who if peers[v].state == barrier.SYNC
-                     and peers[v].silent <= self.scenario.run.stall_grace_s)
-        if busy:
-            self.bus.publish(keys.waiting(self.run), wire.Waiting(
-                t=float(self.world.t), step=int(self.world.steps), busy=busy), sync=True)
-
-    def _stalled(self, vid: int, waited: float, why: str) -> None:
-        """Vehicle ``vid`` is no longer waited for: in world.json, an Event, a stderr line."""
-        self.n.stalled.append({"vehicle": vid, "t": float(self.world.t), "waited_s": waited,
-                               "why": why})
-        self.event("stalled", {"vehicle": vid, "waited_s": round(waited, 3)})
-        print(f"shoal world: vehicle {vid} stalled ({why}; {waited:.1f} s of wall time in "
-              f"all, at t={self.world.t:.2f}); going on without it", file=sys.stderr, flush=True)
 
     def apply_due(self) -> None:
         """The vehicles' outputs that take effect at this state, in (id, order) order."""

@@ -83,7 +83,7 @@ def test_bad_toml_is_a_scenario_error():
 SWITCHES = ("beta", "hampered", "loop_scan", "step", "stop_rule", "settle", "outliers",
             "scan_motion", "rocks", "consensus_stop", "share_pace", "commit",
             "settle_wait", "transit", "routes",
-            "crossing", "blocked_slot")
+            "crossing", "blocked_slot", "unreachable")
 
 
 def test_the_shoal_profile_is_the_schema_defaults():
