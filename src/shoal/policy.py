@@ -116,6 +116,8 @@ class Policies:
     commit_complete: bool  # commit = "complete": plan once every table is held
     hb_at_send: bool  # hb_content = "sent": a heartbeat says the state when it goes out
     hb_tab: bool  # hb_tab = "one": under TDMA a heartbeat and a fragment in one packet
+    #: early_abandon = "return": an early plan's epoch ended unagreed: back to the scan spot
+    early_return: bool
     settle_heard: bool  # settle_wait = "heard" | "done": the near members' plans as heard
     settle_done: bool  # settle_wait = "done": loops among the members past their legs
     closed_transit: bool  # transit = "closed": settled members seen on the leg correct it
@@ -123,6 +125,8 @@ class Policies:
     replan_blocked: bool  # blocked_slot = "replan": report a blocked slot, new epoch
     #: routes = "replan": a transit stopped on its route goes round and re-plans the route
     replan_routes: bool
+    #: unreachable = "stop": ESCAPE_BUDGET escapes without a new best error end the loops
+    stop_unreachable: bool
 
 
 _cache: dict = {}
@@ -143,11 +147,13 @@ def of(sc) -> Policies:
             slot_pace=st.share_pace == "slot", commit_complete=st.commit == "complete",
             hb_at_send=st.hb_content == "sent",
             hb_tab=st.hb_tab == "one",
+            early_return=st.early_abandon == "return",
             settle_heard=st.settle_wait != "own", settle_done=st.settle_wait == "done",
             closed_transit=st.transit == "closed",
             crossing_priority=st.crossing == "priority",
             replan_blocked=st.blocked_slot == "replan",
-            replan_routes=st.routes == "replan")
+            replan_routes=st.routes == "replan",
+            stop_unreachable=st.unreachable == "stop")
         if len(_cache) > 64:
             _cache.clear()
     return hit

@@ -129,9 +129,12 @@ class Strategy(_S):
     #: announcements go on while moving; a conflict still opens a new epoch).  "complete"
     #: spreads the plans over the sharing tail: safe with settle_wait = "heard" only (with
     #: "own" swarm-21 settled on neighbours not yet moved, 36-76 % distance errors;
-    #: docs/performance.md "#16").  "agreed" is the default: with "complete" the shipped
-    #: reef-dense-21 did not converge (members that planned early were unplaced - outside
-    #: the planned component of the perception graph - and the epoch ended with 16 of 21)
+    #: docs/performance.md "#16").  An epoch that ends before the agreement after early
+    #: plans needs early_abandon = "return" (without it the shipped reef-dense-21 did not
+    #: converge: an early mover broke the camera graph the next epoch scanned, and five
+    #: members were left unplaced).  "agreed" stays the default: with "complete" + "heard"
+    #: the clutter bench had a few more pairs out of bounds and two other hull contacts
+    #: (docs/performance.md "#16, Third round")
     commit: Literal["agreed", "complete"] = "agreed"
     #: what a queued heartbeat says under TDMA (shoal.vehicle.heartbeats): "queued" = the
     #: state when it was queued; "sent" = the state when it goes on the air, and one is kept
@@ -144,6 +147,12 @@ class Strategy(_S):
     #: one packet each (the default: with "one" paper-blender-6 seed 1 with a kill, a pause
     #: and a restart ended with the restarted vehicle unplaced, tests/sync/test_modes.py)
     hb_tab: Literal["apart", "one"] = "apart"
+    #: a vehicle that moved on a plan made before it saw its epoch's agreement (commit =
+    #: "complete") when that epoch ends before it sees it: "return" = back along its moves to
+    #: where it scanned, then the rescan (the next epoch scans from where the agreed gate
+    #: would have left the swarm); "stay" = rescan where it is (before; the paper never
+    #: plans early).  shoal.vehicle.retrace, docs/performance.md "#16"
+    early_abandon: Literal["stay", "return"] = "return"
     #: the settle wait before an unhampered vehicle's ADWCC loops (shoal.vehicle.legclock):
     #: "own" = the near members' longest leg counted from the own plan; "heard" = each near
     #: member's leg counted from its plan as its heartbeats say (they carry the plan's
@@ -169,6 +178,11 @@ class Strategy(_S):
     #: there; "once" = hand over to the detour towards the slot, the route dropped (the
     #: rule of #14, which on a grid of rocks led straight into the rocks the route avoided)
     routes: Literal["replan", "once"] = "replan"
+    #: a loop that keeps escaping without getting nearer (shoal.vehicle.loop): "stop" =
+    #: after ESCAPE_BUDGET escapes with no new best error it stops where it is and calls
+    #: the slot unreachable (as a blocked slot); "loop": it goes on to max_loops (before;
+    #: grid-21 seed 4 looped 115 times, 29 escapes, to the end of the run)
+    unreachable: Literal["loop", "stop"] = "stop"
 
 
 class Run(_S):

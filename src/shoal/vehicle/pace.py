@@ -116,8 +116,10 @@ def fill_pick(heap: list, live: dict, now: float, mac: NoMac, airtime) -> object
 def may_commit(sc: Scenario, sharing, single_hop: bool = True) -> bool:
     """The gate to planning (``strategy.commit``): ``"agreed"`` (profile ``paper``) =
     :meth:`shoal.vehicle.share.Sharing.agreed`, every table held and every member known to
-    have announced the same digest; ``"complete"`` (opt-in; the default during #16's second round, reverted: reef-dense-21
-    did not converge with it, docs/performance.md "#16") = every table held.
+    have announced the same digest; ``"complete"`` (opt-in, with ``early_abandon =
+    "return"``: without it reef-dense-21 did not converge; not the default: on the clutter
+    bench a few more pairs out of bounds, docs/performance.md "#16, Third round") = every
+    table held.
     The plans then spread over the sharing tail (swarm-21: 80-260 s after the scan); with
     a settle wait counted from the vehicle's own plan (``settle_wait = "own"``) early
     vehicles settled on neighbours that had not moved yet (swarm-21 seeds 1-3: 36-76 %
@@ -133,9 +135,14 @@ def may_commit(sc: Scenario, sharing, single_hop: bool = True) -> bool:
     plans the same.  Two sets differ only when an origin produced two versions (a restart
     within the epoch): the digests then differ, :func:`watch_conflict` sees it after the
     commit too and the coordinator opens a new epoch, which stops every vehicle, rescans and
-    replans - the same recovery as before the commit, begun later and from where the
-    vehicles got to.  What it saves is the wait for the announcements (on one shared TDMA
-    medium 2-5 frames, 25-60 s at N = 10).
+    replans - the same recovery as before the commit, begun later.  An epoch may also end
+    before the agreement for other reasons (a member declared lost, a joiner); a vehicle
+    that moved on its early plan then goes back to where it scanned before the rescan
+    (``strategy.early_abandon = "return"``, :mod:`shoal.vehicle.retrace`): rescanning from
+    where it got to broke Assumption 1 on the shipped reef-dense-21 (the only edge between
+    five members and the rest was lost, the next plan left them unplaced).  What it saves
+    is the wait for the announcements (on one shared TDMA medium 2-5 frames, 25-60 s at
+    N = 10).
 
     Only where every member is in acoustic range (``single_hop``: this vehicle heard each
     of them directly in this epoch, :meth:`shoal.vehicle.legclock.LegClock.single_hop`);
@@ -152,3 +159,10 @@ def watch_conflict(sc: Scenario) -> bool:
     """Whether a committed vehicle still checks its epoch's digests for a conflict (only
     when it may have committed before the agreement, ``strategy.commit = "complete"``)."""
     return policy.of(sc).commit_complete
+
+
+def undo_early(sc: Scenario, sharing) -> bool:
+    """Whether a plan made now is to be undone if its epoch ends before this vehicle sees
+    the agreement (``strategy.early_abandon = "return"``, :mod:`shoal.vehicle.retrace`):
+    the switch is on and the plan is made before the agreement."""
+    return policy.of(sc).early_return and not sharing.agreed()
