@@ -66,7 +66,7 @@ class Launch:
         #: messages the world published that are recorded, and the count last reported
         self.world_recorded, self._recorded_sent = 0, -1
         #: (wall time, payload) of the world's last ``Waiting`` (docs/sync.md "Hangs")
-        self.world_waiting: tuple[float, bytes] = (0.0, b"")
+        self.world_waiting: tuple[float, tuple[int, ...]] = (0.0, ())
         #: the world ends the run itself when the formation is complete (docs/sync.md)
         self.auto_stop = True
 
@@ -114,8 +114,12 @@ class Launch:
         sample = None
         while (got := self.waiting.try_recv()) is not None:
             sample = got
-        if sample is not None:
-            self.world_waiting = (time.monotonic(), sample.payload.to_bytes())
+        if sample is not None:  # decoded once; a malformed one is no sign of life
+            try:
+                busy = wire.decode(sample.payload.to_bytes(), wire.Waiting).busy
+                self.world_waiting = (time.monotonic(), busy)
+            except wire.WireError:
+                pass
         wall_ns = time.time_ns()
         for sub in self.buses:
             n += self._drain_one(sub, limit, wall_ns, skip_known=False)
@@ -314,12 +318,8 @@ class Launch:
 
     def _busy_limit(self, wall: float) -> str:
         """"busy: vehicle 3, 9" while the world's clock stands for busy vehicles."""
-        at, data = self.world_waiting
-        if wall - at > 2.0 or not data:
-            return ""
-        try:
-            busy = wire.decode(data, wire.Waiting).busy
-        except wire.WireError:
+        at, busy = self.world_waiting
+        if wall - at > 2.0 or not busy:
             return ""
         return "busy: vehicle " + ", ".join(map(str, busy[:6])) + (" ..." if len(busy) > 6 else "")
 

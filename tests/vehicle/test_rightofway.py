@@ -173,11 +173,23 @@ def test_with_stay_the_blocked_slot_stays_a_hole():
     assert any(h.vehicles[v].ctx.slot_blocked for v in h.ids)
 
 
+def meet(s, a, b, sat) -> bool:
+    """One start delay (``a.wait``) at a time: the schedule's test before _Sched.blocked."""
+    t_end = max(a.done_by(s.v, s.turn), b.done_by(s.v, s.turn)) + row.STEP_S
+    t = np.arange(0.0, t_end, row.STEP_S)
+    a0, a1 = (np.searchsorted(a.s, x, side=sd)
+              for x, sd in zip(a.window(t, s.v, s.turn), ("left", "right"), strict=True))
+    b0, b1 = (np.searchsorted(b.s, x, side=sd)
+              for x, sd in zip(b.window(t, s.v, s.turn), ("left", "right"), strict=True))
+    a1, b1 = np.maximum(a1, a0 + 1), np.maximum(b1, b0 + 1)
+    return bool(np.any(sat[a1, b1] - sat[a0, b1] - sat[a1, b0] + sat[a0, b0] > 0))
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_the_delays_tested_at_once_answer_as_each_delay_alone(seed):
     """_Sched.blocked (every start delay against one leg in one array) is an optimisation
-    of _Sched.meet (one delay): on random legs, side steps, corners and delays they agree
-    for every delay - the schedule, and so every run, is the same."""
+    of the one-delay test (meet, above): on random legs, side steps, corners and delays
+    they agree for every delay - the schedule, and so every run, is the same."""
     rng = np.random.default_rng(seed)
     s = row._Sched(scen(2, seed), {})
     for _ in range(12):
@@ -190,7 +202,7 @@ def test_the_delays_tested_at_once_answer_as_each_delay_alone(seed):
                   float(rng.integers(0, 30)))
         sat = s.close(a, b)
         waits = np.asarray(row.DELAYS[: int(rng.integers(1, len(row.DELAYS)))], dtype=float)
-        one = [s.meet(row._Leg(a.pts, a.s, hold, float(w), a.corners), b, sat) for w in waits]
+        one = [meet(s, row._Leg(a.pts, a.s, hold, float(w), a.corners), b, sat) for w in waits]
         assert s.blocked(a, waits, b, sat).tolist() == one
     # and the case mix is not degenerate: a crossing pair meets at delay 0, not at 90 s
     a = s.leg([(-4.0, 0.0), (4.0, 0.0)])
